@@ -1,0 +1,15 @@
+"""Kagami console service: wiring to Zenoh (not implemented yet, see issue 8)."""
+
+from __future__ import annotations
+
+import sys
+
+from kagami.runtime.service import not_implemented
+
+
+def main(argv: list[str] | None = None) -> int:
+    return not_implemented("console", "issue 8")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,452 @@
+"""Every message Kagami exchanges, as msgspec Structs.
+
+This module is the single definition of the wire types: services import them and never
+re-declare them. All messages are frozen and carry a :class:`Header`. Construction and decoding
+both run ``__post_init__``, which validates shapes and rejects NaN/Inf, so a malformed message can
+neither be built nor received (decoding turns the failure into a typed
+:class:`kagami.protocol.codec.DecodeError`).
+
+Units: metres, radians, seconds, newtons, newton-metres. Vectors are plain lists so the wire
+format stays readable without Python (JSON).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, ClassVar, Literal, Union
+
+import msgspec
+from msgspec import Meta, Struct
+
+# ---------------------------------------------------------------- common pieces
+
+Vec3 = Annotated[list[float], Meta(min_length=3, max_length=3, description="x, y, z")]
+Quat = Annotated[list[float], Meta(min_length=4, max_length=4, description="w, x, y, z")]
+Name = Annotated[str, Meta(min_length=1, max_length=128)]
+NameList = Annotated[list[Name], Meta(max_length=512)]
+FloatList = Annotated[list[float], Meta(max_length=512)]
+Side = Literal["left", "right", "both"]
+HandAction = Literal["open", "close"]
+ServoMode = Literal["tracking", "floating", "halted", "estop"]
+
+
+class Trace(Struct, frozen=True, forbid_unknown_fields=True):
+    """Identity of one published message, used to trace latency across hops."""
+
+    source: Name
+    seq: Annotated[int, Meta(ge=0)]
+    stamp_ns: Annotated[int, Meta(ge=0, description="source monotonic clock (CLOCK_MONOTONIC), ns")]
+    wall_ns: Annotated[int, Meta(ge=0, description="source wall clock (Unix epoch), ns")]
+
+
+class Header(Struct, frozen=True, forbid_unknown_fields=True):
+    """Stamp of a message plus the newest upstream sensor input it was derived from.
+
+    ``origin`` is copied hop to hop (keypoints -> task frame -> joint reference -> joint
+    command), so any subscriber can compute end-to-end and per-hop latency: per hop from the
+    ``stamp_ns`` of consecutive messages sharing an origin, end to end from ``origin.stamp_ns``.
+    Monotonic stamps compare only between processes of one host; across hosts use ``wall_ns``.
+    """
+
+    source: Name
+    seq: Annotated[int, Meta(ge=0)]
+    stamp_ns: Annotated[int, Meta(ge=0, description="source monotonic clock (CLOCK_MONOTONIC), ns")]
+    wall_ns: Annotated[int, Meta(ge=0, description="source wall clock (Unix epoch), ns")]
+    origin: Trace | None = None
+
+    def trace(self) -> Trace:
+        """This message as the origin of messages derived from it (keeps an existing origin)."""
+        if self.origin is not None:
+            return self.origin
+        return Trace(self.source, self.seq, self.stamp_ns, self.wall_ns)
+
+
+def _finite(field: str, values: object) -> None:
+    """Raise ValueError when ``values`` (a float or nested lists of floats) holds NaN/Inf."""
+    if isinstance(values, (int, float)):
+        if not math.isfinite(values):
+            raise ValueError(f"{field} must be finite, got {values!r}")
+        return
+    for i, v in enumerate(values):  # type: ignore[arg-type]
+        if isinstance(v, list):
+            _finite(f"{field}[{i}]", v)
+        elif not math.isfinite(v):
+            raise ValueError(f"{field}[{i}] must be finite, got {v!r}")
+
+
+def _same_length(**fields: list | None) -> None:
+    """Raise ValueError unless every non-None list has the same length."""
+    lengths = {k: len(v) for k, v in fields.items() if v is not None}
+    if len(set(lengths.values())) > 1:
+        detail = ", ".join(f"{k}={n}" for k, n in lengths.items())
+        raise ValueError(f"length mismatch: {detail}")
+
+
+def _unique(field: str, names: list[str]) -> None:
+    if len(set(names)) != len(names):
+        raise ValueError(f"{field} must not repeat names")
+
+
+class Message(Struct, frozen=True, forbid_unknown_fields=True):
+    """Base of every top-level message: a header and a schema version."""
+
+    VERSION: ClassVar[int] = 1
+    header: Header
+
+
+# ---------------------------------------------------------------- human streams
+
+class BodyKeypoints(Message, frozen=True, forbid_unknown_fields=True):
+    """Human body keypoints (paper Section III, ~14 Hz).
+
+    ``frame`` names the coordinate frame; the default ``human`` frame is right-handed with z up,
+    x forward (out of the person's chest) and y to the person's left, origin between the feet.
+    Descriptor names: head, neck, left_shoulder, right_shoulder, left_elbow, right_elbow,
+    left_wrist, right_wrist, waist (others are allowed and ignored by retargeting).
+    """
+
+    names: NameList
+    points: Annotated[list[Vec3], Meta(max_length=512, description="N x 3 positions, metres")]
+    confidence: Annotated[list[Annotated[float, Meta(ge=0.0, le=1.0)]], Meta(max_length=512)]
+    frame: Name = "human"
+
+    def __post_init__(self) -> None:
+        _same_length(names=self.names, points=self.points, confidence=self.confidence)
+        _unique("names", self.names)
+        _finite("points", self.points)
+        _finite("confidence", self.confidence)
+
+
+class HeadPose(Message, frozen=True, forbid_unknown_fields=True):
+    """Operator head pan/tilt from the face tracker (paper Section VI, ~20 Hz).
+
+    pan > 0 turns the head to the operator's left, tilt > 0 looks up. ``tracked`` is False while
+    the face is lost; the angles then repeat the last tracked value and must not drive motion.
+    """
+
+    pan: float
+    tilt: float
+    tracked: bool = True
+
+    def __post_init__(self) -> None:
+        _finite("pan", self.pan)
+        _finite("tilt", self.tilt)
+
+
+class Utterance(Message, frozen=True, forbid_unknown_fields=True):
+    """Text the operator said or typed, to be parsed by the speech service."""
+
+    text: Annotated[str, Meta(max_length=500)]
+    operator: Name = "operator"
+
+
+# ---------------------------------------------------------------- speech commands
+
+class HandCommandSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="hand", tag_field="kind"):
+    """Open or close a hand (routed to the servo's hand interface, bypassing retargeting)."""
+
+    side: Side
+    action: HandAction
+
+
+class NudgeSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="nudge", tag_field="kind"):
+    """Task nudge (paper Section V): p_d = p_r + Δp on one descriptor, in the robot base frame.
+
+    Robot frame: x forward, y to the robot's left, z up.
+    """
+
+    descriptor: Name
+    displacement: Vec3
+
+    def __post_init__(self) -> None:
+        _finite("displacement", self.displacement)
+
+
+class StopSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="stop", tag_field="kind"):
+    """Stop: hold the current posture (servo halts) and clear active nudges."""
+
+
+class ResumeSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="resume", tag_field="kind"):
+    """Resume tracking (from halted or floating), blending from the current posture."""
+
+
+class EStopSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="estop", tag_field="kind"):
+    """Emergency stop: latches until an explicit reset."""
+
+
+class ResetSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="reset", tag_field="kind"):
+    """Reset: clear nudges; release a latched e-stop (the servo then waits for resume)."""
+
+
+class RejectionSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="reject", tag_field="kind"):
+    """An utterance outside the grammar: never guessed into a motion."""
+
+    reason: Annotated[str, Meta(max_length=500)]
+    suggestions: Annotated[list[Annotated[str, Meta(max_length=200)]], Meta(max_length=10)] = []
+
+
+CommandSpec = Union[HandCommandSpec, NudgeSpec, StopSpec, ResumeSpec, EStopSpec, ResetSpec, RejectionSpec]
+
+
+class SpeechCommand(Message, frozen=True, forbid_unknown_fields=True):
+    """The parse of one utterance: what it will do (``describe``) or why it was rejected."""
+
+    text: Annotated[str, Meta(max_length=500)]
+    command: CommandSpec
+    describe: Annotated[str, Meta(max_length=500)] = ""
+
+
+class ServoCommand(Message, frozen=True, forbid_unknown_fields=True):
+    """Mode request to the servo, from speech or the console (independent of speech)."""
+
+    action: Literal["stop", "resume", "estop", "reset"]
+    reason: Annotated[str, Meta(max_length=200)] = ""
+
+
+class HandCommand(Message, frozen=True, forbid_unknown_fields=True):
+    """Open/close one or both grippers. ``closure`` 0 = fully open, 1 = fully closed."""
+
+    side: Side
+    action: HandAction
+    closure: Annotated[float, Meta(ge=0.0, le=1.0)] | None = None
+
+
+# ---------------------------------------------------------------- synchronized task frame
+
+class DescriptorTarget(Struct, frozen=True, forbid_unknown_fields=True):
+    """One motion descriptor's target in the human frame (paper Eqs. 1-4)."""
+
+    name: Name
+    position: Vec3
+    velocity: Vec3
+    confidence: Annotated[float, Meta(ge=0.0, le=1.0)] = 1.0
+
+    def __post_init__(self) -> None:
+        _finite("position", self.position)
+        _finite("velocity", self.velocity)
+
+
+class NudgeOffset(Struct, frozen=True, forbid_unknown_fields=True):
+    """Accumulated speech displacement Δp of one descriptor, robot base frame, metres."""
+
+    descriptor: Name
+    offset: Vec3
+
+    def __post_init__(self) -> None:
+        _finite("offset", self.offset)
+
+
+class TaskFrame(Message, frozen=True, forbid_unknown_fields=True):
+    """Synchronized multirate streams at one target time (paper Section II-A).
+
+    ``target_ns`` is the monotonic time the frame represents (slightly in the past, so targets
+    are interpolated). When ``body_valid``/``head_valid`` is False that part must be held.
+    ``selected`` is the descriptor commanded by speech (selection matrix s, Section V).
+    """
+
+    target_ns: Annotated[int, Meta(ge=0)]
+    body_valid: bool
+    head_valid: bool
+    descriptors: Annotated[list[DescriptorTarget], Meta(max_length=64)] = []
+    head_pan: float = 0.0
+    head_tilt: float = 0.0
+    head_pan_rate: float = 0.0
+    head_tilt_rate: float = 0.0
+    nudges: Annotated[list[NudgeOffset], Meta(max_length=64)] = []
+    selected: Name | None = None
+    extrapolated: bool = False
+    frame: Name = "human"
+
+    def __post_init__(self) -> None:
+        _unique("descriptors", [d.name for d in self.descriptors])
+        _finite("head", [self.head_pan, self.head_tilt, self.head_pan_rate, self.head_tilt_rate])
+
+
+# ---------------------------------------------------------------- joint space
+
+class JointReference(Message, frozen=True, forbid_unknown_fields=True):
+    """Joint reference trajectory point (q_r, q̇_r, q̈_r) from retargeting to the servo."""
+
+    names: NameList
+    q: FloatList
+    qd: FloatList
+    qdd: FloatList
+
+    def __post_init__(self) -> None:
+        _same_length(names=self.names, q=self.q, qd=self.qd, qdd=self.qdd)
+        _unique("names", self.names)
+        _finite("q", self.q)
+        _finite("qd", self.qd)
+        _finite("qdd", self.qdd)
+
+
+class JointCommand(Message, frozen=True, forbid_unknown_fields=True):
+    """Command to position-controlled joints: position and optional velocity feed-forward."""
+
+    names: NameList
+    position: FloatList
+    velocity: FloatList | None = None
+
+    def __post_init__(self) -> None:
+        _same_length(names=self.names, position=self.position, velocity=self.velocity)
+        _unique("names", self.names)
+        _finite("position", self.position)
+        if self.velocity is not None:
+            _finite("velocity", self.velocity)
+
+
+class JointState(Message, frozen=True, forbid_unknown_fields=True):
+    """Measured joint positions, velocities and actuator torques."""
+
+    names: NameList
+    q: FloatList
+    qd: FloatList
+    tau: FloatList
+
+    def __post_init__(self) -> None:
+        _same_length(names=self.names, q=self.q, qd=self.qd, tau=self.tau)
+        _unique("names", self.names)
+        _finite("q", self.q)
+        _finite("qd", self.qd)
+        _finite("tau", self.tau)
+
+
+# ---------------------------------------------------------------- servo / retarget status
+
+class LoopStats(Struct, frozen=True, forbid_unknown_fields=True):
+    """Timing of a fixed-rate loop over a recent window."""
+
+    rate_hz: float
+    ticks: Annotated[int, Meta(ge=0)]
+    missed: Annotated[int, Meta(ge=0)]
+    period_ms_p50: float
+    jitter_ms_p50: float
+    jitter_ms_p99: float
+    compute_ms_p50: float
+    compute_ms_p99: float
+
+    def __post_init__(self) -> None:
+        _finite("loop", [self.rate_hz, self.period_ms_p50, self.jitter_ms_p50, self.jitter_ms_p99,
+                         self.compute_ms_p50, self.compute_ms_p99])
+
+
+class ServoStatus(Message, frozen=True, forbid_unknown_fields=True):
+    """Servo mode and health: tracking | floating | halted | estop (paper Section VII)."""
+
+    mode: ServoMode
+    contact: bool
+    residual: float
+    threshold: float
+    reason: Annotated[str, Meta(max_length=200)] = ""
+    loop: LoopStats | None = None
+    tracking_error_max: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("residual", [self.residual, self.threshold, self.tracking_error_max])
+
+
+class RetargetStatus(Message, frozen=True, forbid_unknown_fields=True):
+    """Low-rate retargeting diagnostics for the console: nearest pair and active weights."""
+
+    nearest_pair: Annotated[list[Name], Meta(max_length=2)] = []
+    nearest_distance: float | None = None
+    weight_names: NameList = []
+    weights: FloatList = []
+    limit_clamps: Annotated[int, Meta(ge=0)] = 0
+    collision_guard_acts: Annotated[int, Meta(ge=0)] = 0
+
+    def __post_init__(self) -> None:
+        _same_length(weight_names=self.weight_names, weights=self.weights)
+        _finite("weights", self.weights)
+        if self.nearest_distance is not None:
+            _finite("nearest_distance", self.nearest_distance)
+
+
+# ---------------------------------------------------------------- simulation
+
+class ExternalWrench(Message, frozen=True, forbid_unknown_fields=True):
+    """A push on a named robot body for a duration (simulates a person pushing the arm)."""
+
+    body: Name
+    force: Vec3
+    torque: Vec3 = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    duration_s: Annotated[float, Meta(gt=0.0, le=10.0)] = 0.5
+
+    def __post_init__(self) -> None:
+        _finite("force", self.force)
+        _finite("torque", self.torque)
+
+
+class Contact(Struct, frozen=True, forbid_unknown_fields=True):
+    """One contact between a robot body and anything else (ground truth from the sim)."""
+
+    body: Name
+    other: Name
+    force: Vec3
+    position: Vec3
+
+    def __post_init__(self) -> None:
+        _finite("force", self.force)
+        _finite("position", self.position)
+
+
+class ObjectPose(Struct, frozen=True, forbid_unknown_fields=True):
+    name: Name
+    position: Vec3
+    quaternion: Quat
+
+    def __post_init__(self) -> None:
+        _finite("position", self.position)
+        _finite("quaternion", self.quaternion)
+
+
+class ContactReport(Message, frozen=True, forbid_unknown_fields=True):
+    """Sim ground truth at a low rate: contacts on the robot, applied pushes, object poses."""
+
+    contacts: Annotated[list[Contact], Meta(max_length=256)] = []
+    applied: Annotated[list[Name], Meta(max_length=64)] = []
+    objects: Annotated[list[ObjectPose], Meta(max_length=64)] = []
+
+
+# ---------------------------------------------------------------- operation and health
+
+class SourceControl(Message, frozen=True, forbid_unknown_fields=True):
+    """Choose and start/stop the perception motion source (from the console)."""
+
+    action: Literal["start", "stop"]
+    source: Literal["synthetic", "bvh"] = "synthetic"
+    item: Annotated[str, Meta(max_length=500)] = ""
+
+
+class ServiceHealth(Message, frozen=True, forbid_unknown_fields=True):
+    """Published by every service at 1 Hz."""
+
+    service: Name
+    state: Literal["starting", "ok", "degraded", "error"]
+    uptime_s: float
+    rates_in: dict[str, float] = {}
+    rates_out: dict[str, float] = {}
+    counters: dict[str, int] = {}
+    loop: LoopStats | None = None
+    message: Annotated[str, Meta(max_length=500)] = ""
+
+    def __post_init__(self) -> None:
+        _finite("uptime_s", self.uptime_s)
+        _finite("rates_in", list(self.rates_in.values()))
+        _finite("rates_out", list(self.rates_out.values()))
+
+
+MESSAGE_TYPES: tuple[type[Message], ...] = (
+    BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
+    JointReference, JointCommand, JointState, ServoStatus, RetargetStatus, ExternalWrench,
+    ContactReport, SourceControl, ServiceHealth,
+)
+"""Every top-level message type, in documentation order."""
+
+BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
+
+__all__ = [t.__name__ for t in MESSAGE_TYPES] + [
+    "Header", "Trace", "Message", "MESSAGE_TYPES", "BY_NAME", "DescriptorTarget", "NudgeOffset",
+    "LoopStats", "Contact", "ObjectPose", "CommandSpec", "HandCommandSpec", "NudgeSpec", "StopSpec",
+    "ResumeSpec", "EStopSpec", "ResetSpec", "RejectionSpec", "msgspec",
+]

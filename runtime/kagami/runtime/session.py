@@ -1,0 +1,41 @@
+"""Open a Zenoh session from a typed :class:`ZenohConfig` (no other module builds Zenoh configs)."""
+
+from __future__ import annotations
+
+import json
+
+import zenoh
+
+from .config import LOCAL_SERVICES, ZenohConfig, local_endpoint, local_mesh
+
+
+def zenoh_config(cfg: ZenohConfig, service: str | None = None) -> zenoh.Config:
+    """The Zenoh config for one process.
+
+    Peer mode with no explicit endpoints joins the embedded local stack: it listens on its
+    service's loopback port (when it is a stack service) and connects to every other one.
+    """
+    zc = zenoh.Config.from_file(cfg.zenoh_config) if cfg.zenoh_config else zenoh.Config()
+    zc.insert_json5("mode", json.dumps(cfg.mode))
+    connect = cfg.connect
+    listen = cfg.listen
+    if cfg.mode == "peer" and not connect and not listen:
+        connect = local_mesh(exclude=service)
+        listen = (local_endpoint(service),) if service in LOCAL_SERVICES else ()
+    if cfg.mode == "client" and not connect:
+        raise ValueError("client mode needs --connect tcp/HOST:PORT (the router's endpoint)")
+    zc.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if cfg.mode == "peer":
+        zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast))
+    zc.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
+    return zc
+
+
+def open_session(cfg: ZenohConfig, service: str | None = None) -> zenoh.Session:
+    """Open a session; raises RuntimeError with the endpoint in the message when it cannot."""
+    try:
+        return zenoh.open(zenoh_config(cfg, service))
+    except zenoh.ZError as exc:
+        raise RuntimeError(f"cannot open Zenoh session (mode={cfg.mode}, connect={list(cfg.connect)}, "
+                           f"listen={list(cfg.listen)}): {exc}") from exc

@@ -1,0 +1,15 @@
+"""Kagami retarget service: wiring to Zenoh (not implemented yet, see issue 3)."""
+
+from __future__ import annotations
+
+import sys
+
+from kagami.runtime.service import not_implemented
+
+
+def main(argv: list[str] | None = None) -> int:
+    return not_implemented("retarget", "issue 3")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
