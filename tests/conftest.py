@@ -1,0 +1,59 @@
+"""Shared pytest fixtures: the contract-test harness (real Zenoh on loopback, real processes)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from kagami.runtime.harness import ServiceProcess, TestBus
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+ARTIFACTS = REPO / "artifacts"
+
+
+@pytest.fixture
+def bus() -> Iterator[TestBus]:
+    """A real Zenoh session of the test's own, listening on a random loopback port."""
+    b = TestBus()
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+@pytest.fixture
+def start_service(bus: TestBus) -> Iterator:
+    """Factory: ``start_service("sync", "--rate-hz", "100")`` starts ``python -m kagami.sync`` on the
+    bus, waits for its liveliness token and returns the ServiceProcess; all are killed at teardown."""
+    procs: list[ServiceProcess] = []
+
+    def start(service: str, *args: str, env: dict[str, str] | None = None, wait: bool = True,
+              timeout: float = 30.0, **kw) -> ServiceProcess:
+        p = ServiceProcess(bus, service, args, env=env, **kw)
+        procs.append(p)
+        if wait:
+            p.wait_alive(timeout)
+        return p
+
+    try:
+        yield start
+    finally:
+        for p in procs:
+            p.stop()
+
+
+def shared_data(*parts: str) -> Path:
+    """Path under ../shared/data, or skip the test saying why when it is absent."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"shared test data {'/'.join(parts)} not found at ../shared/data (it is not part of the repo)")
+    return path
+
+
+@pytest.fixture
+def artifacts_dir() -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS
