@@ -10,7 +10,6 @@ import pytest
 from kagami.runtime.harness import ServiceProcess, TestBus
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / "shared" / "data"
 ARTIFACTS = REPO / "artifacts"
 
 
@@ -43,14 +42,6 @@ def start_service(bus: TestBus) -> Iterator:
     finally:
         for p in procs:
             p.stop()
-
-
-def shared_data(*parts: str) -> Path:
-    """Path under ../shared/data, or skip the test saying why when it is absent."""
-    path = SHARED_DATA.joinpath(*parts)
-    if not path.exists():
-        pytest.skip(f"shared test data {'/'.join(parts)} not found at ../shared/data (it is not part of the repo)")
-    return path
 
 
 @pytest.fixture

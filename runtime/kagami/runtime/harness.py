@@ -18,6 +18,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Generic, TypeVar
 
 from kagami.protocol import Message
@@ -26,6 +27,22 @@ from .config import CommonConfig, ZenohConfig
 from .node import Node, Publisher
 
 M = TypeVar("M", bound=Message)
+
+
+REPO_ROOT = Path(__file__).resolve().parents[3]
+"""The source checkout (the harness is used from a development install)."""
+
+
+def shared_data(*parts: str) -> Path:
+    """Path under ``../shared/data`` (or ``$KAGAMI_SHARED_DATA``); skips the test, saying why, when absent."""
+    root = Path(os.environ.get("KAGAMI_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
+    path = root.joinpath(*parts)
+    if not path.exists():
+        import pytest
+
+        pytest.skip(f"shared test data {'/'.join(parts)} not found under {root.name}/ "
+                    "(real third-party data, not part of the repository)")
+    return path
 
 
 def free_port() -> int:
