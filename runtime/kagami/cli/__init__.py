@@ -1,1 +1,1 @@
-"""Kagami."""
+"""The kagami command line."""

@@ -82,7 +82,9 @@ class Publisher(Generic[M]):
 class Node:
     """Everything one service process needs to talk to the others."""
 
-    def __init__(self, service: str, common: CommonConfig, *, log: logging.Logger | None = None) -> None:
+    def __init__(self, service: str, common: CommonConfig, *, log: logging.Logger | None = None,
+                 announce: bool = True) -> None:
+        """``announce=False`` (command-line tools): no liveliness token and no health."""
         self.service = service
         self.service_id = common.service_id or service
         self.robot = common.robot
@@ -98,7 +100,9 @@ class Node:
         self._last_error_log: dict[str, float] = {}
         self._health_extra: list[Callable[[], dict[str, int]]] = []
         self.session = open_session(common.zenoh, service)
-        self._token = self.session.liveliness().declare_token(alive_key(self.robot, self.service_id))
+        self.announce = announce
+        self._token = (self.session.liveliness().declare_token(alive_key(self.robot, self.service_id))
+                       if announce else None)
         self._health = Publisher(self, f"health/{self.service_id}", ServiceHealth, express=False)
         self._declared.append(self._health)
 
@@ -206,10 +210,11 @@ class Node:
                 entity.undeclare()  # type: ignore[attr-defined]
             except Exception:  # noqa: BLE001 - already gone
                 pass
-        try:
-            self._token.undeclare()
-        except Exception:  # noqa: BLE001
-            pass
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
         self.session.close()
 
     def __enter__(self) -> Node:
