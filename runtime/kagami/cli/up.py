@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from ..runtime.config import LOCAL_SERVICES, local_endpoint
+from ..runtime.config import LOCAL_BASE_PORT, LOCAL_SERVICES, local_endpoint, local_mesh
 from ..runtime.service import EXIT_NOT_IMPLEMENTED, EXIT_USAGE
 
 BACKOFF_MAX_S = 30.0
@@ -50,9 +50,15 @@ def _pump(child: Child, stream, out_lock: threading.Lock, on_line) -> None:  # n
     stream.close()
 
 
+def service_command(service: str, base_port: int, extra: Sequence[str]) -> list[str]:
+    """Command line of one stack service: its own loopback port, connected to all the others."""
+    return [sys.executable, "-m", f"kagami.{service}", "--listen", local_endpoint(service, base_port),
+            "--connect", ",".join(local_mesh(service, base_port)), *extra]
+
+
 class Supervisor:
-    def __init__(self, services: Sequence[str], extra: Sequence[str]) -> None:
-        self.children = [Child(s, [sys.executable, "-m", f"kagami.{s}", *extra]) for s in services]
+    def __init__(self, children: Sequence[Child]) -> None:
+        self.children = list(children)
         self.stop = threading.Event()
         self.out_lock = threading.Lock()
         self.console_url: str | None = None
@@ -142,6 +148,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--only", default="", help=f"comma-separated subset of: {', '.join(LOCAL_SERVICES)}")
     parser.add_argument("--skip", default="", help="comma-separated services not to start")
     parser.add_argument("--robot", default="", help="robot profile/namespace for every service (default: talos)")
+    parser.add_argument("--base-port", type=int, default=LOCAL_BASE_PORT,
+                        help="service i listens on tcp/127.0.0.1:BASE+i (default: %(default)s)")
     args = parser.parse_args(list(argv))
     only = [s for s in args.only.split(",") if s]
     skip = {s for s in args.skip.split(",") if s}
@@ -152,7 +160,7 @@ def main(argv: Sequence[str]) -> int:
         return 2
     services = [s for s in (only or LOCAL_SERVICES) if s not in skip]
     extra = ["--robot", args.robot] if args.robot else []
-    sup = Supervisor(services, extra)
+    sup = Supervisor([Child(s, service_command(s, args.base_port, extra)) for s in services])
 
     def on_signal(signum: int, _frame: object) -> None:
         sup.stop.set()
@@ -160,5 +168,5 @@ def main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     for s in services:
-        sup.say(f"{s}: listens on {local_endpoint(s)}")
+        sup.say(f"{s}: listens on {local_endpoint(s, args.base_port)}")
     return sup.run()

@@ -1,0 +1,62 @@
+"""kagami up: the supervisor restarts crashed services with backoff, retires unimplemented ones,
+and the whole command stops cleanly on SIGINT."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+from kagami.cli.up import Child, Supervisor, service_command
+from kagami.runtime.harness import free_port
+
+
+def _run_until(sup: Supervisor, pred, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not pred():
+        sup.poll()
+        time.sleep(0.05)
+
+
+def test_crash_is_restarted_with_growing_backoff() -> None:
+    crash = Child("crasher", [sys.executable, "-c", "import sys; sys.exit(1)"])
+    sup = Supervisor([crash])
+    _run_until(sup, lambda: crash.restarts >= 2)
+    assert crash.restarts >= 2 and not crash.retired
+    assert crash.backoff >= 4.0  # 1 s, then 2 s, then 4 s
+    sup.shutdown()
+
+
+def test_not_implemented_and_usage_errors_are_not_restarted() -> None:
+    ni = Child("ni", [sys.executable, "-c", "import sys; sys.exit(3)"])
+    bad = Child("bad", [sys.executable, "-c", "import sys; sys.exit(2)"])
+    sup = Supervisor([ni, bad])
+    _run_until(sup, lambda: ni.retired and bad.retired)
+    assert ni.retired == "not implemented yet" and ni.restarts == 0
+    assert bad.retired == "configuration error" and bad.restarts == 0
+
+
+def test_service_command_is_an_isolated_mesh() -> None:
+    cmd = service_command("sync", 20000, ["--robot", "g1"])
+    assert cmd[1:3] == ["-m", "kagami.sync"]
+    assert cmd[cmd.index("--listen") + 1] == "tcp/127.0.0.1:20002"
+    connect = cmd[cmd.index("--connect") + 1].split(",")
+    assert "tcp/127.0.0.1:20002" not in connect and "tcp/127.0.0.1:20000" in connect
+
+
+def test_up_stops_cleanly_on_sigint() -> None:
+    base = free_port() // 10 * 10 % 50000 + 10000
+    proc = subprocess.Popen([sys.executable, "-m", "kagami.cli", "up", "--base-port", str(base)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        time.sleep(8)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, out
+    assert "stopped" in out
+    assert "Traceback" not in out
