@@ -1,0 +1,366 @@
+"""The MuJoCo model of a robot profile: the same URDF, joints, hands and self-collision pairs that
+retargeting uses, with one position control unit per active joint (paper Fig. 4).
+
+:func:`build_model` is the one entry point (also used by the servo to compare Pinocchio's dynamics
+with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
+
+1. the profile's URDF with ``package://`` mesh paths resolved against its ``package_dirs``, loaded
+   by ``MjSpec`` with static bodies kept (every URDF link is a MuJoCo body of the same name) and
+   visual meshes discarded (collision geometry only);
+2. the base welded to the world at the origin (world frame = robot base frame: x forward, y left,
+   z up); locked joints removed and their bodies welded at the locked angle (as Pinocchio's
+   reduced model does); joints neither active nor locked are locked at 0;
+3. one ``general`` actuator per active joint realising :mod:`kagami.sim.actuator`;
+4. collision filtering: robot geoms never collide with each other by contype/conaffinity; the
+   profile's self-collision pairs (every pair of links with geometry that can move relative to
+   each other, minus the SRDF's and the profile's disabled pairs) are explicit contact pairs;
+   pairs already touching at the reference posture are dropped (listed in ``dropped_pairs``);
+5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`).
+
+Passive joint properties of the URDF (``<dynamics damping friction>``) belong to the "physical
+joint" of Fig. 4 and are kept unless ``passive=False``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .actuator import PositionControlUnit, from_params, mujoco_gain_bias
+
+ROBOT_CONTYPE = 2
+"""Robot geoms: contype bit 2, conaffinity bit 1 -> never collide with each other by filter."""
+ROBOT_CONAFFINITY = 1
+
+
+@dataclass(frozen=True)
+class HandJoints:
+    """Indices (into :attr:`SimModel.joints`) and open/closed values of one hand's joints."""
+
+    side: str
+    index: tuple[int, ...]
+    open: tuple[float, ...]
+    closed: tuple[float, ...]
+
+    def at(self, closure: float) -> np.ndarray:
+        """Joint targets at ``closure`` in [0, 1] (0 = open, 1 = closed)."""
+        c = min(1.0, max(0.0, float(closure)))
+        return np.asarray(self.open) + c * (np.asarray(self.closed) - np.asarray(self.open))
+
+
+@dataclass(frozen=True)
+class SimModel:
+    """A compiled MuJoCo model plus the maps between profile joint names and MuJoCo indices."""
+
+    model: mujoco.MjModel
+    joints: tuple[str, ...]
+    """Actuated joints, in profile order (``active_joints``; hand joints included)."""
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    actuator_ids: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity_limit: np.ndarray
+    unit: PositionControlUnit
+    hands: Mapping[str, HandJoints]
+    reference: np.ndarray
+    """Initial posture of :attr:`joints` (the profile's reference posture, 0 elsewhere, within limits)."""
+    robot_bodies: frozenset[int]
+    """Body ids belonging to the robot (everything but the world and scene bodies)."""
+    objects: tuple[str, ...] = ()
+    """Names of the scene's free bodies (graspable objects), reported as ObjectPose."""
+    self_pairs: tuple[tuple[str, str], ...] = ()
+    """Link pairs checked for self-collision."""
+    dropped_pairs: tuple[tuple[str, str], ...] = ()
+    """Profile self-collision pairs already in contact at the reference posture (not simulated)."""
+    locked: Mapping[str, float] = field(default_factory=dict)
+
+    def index(self, name: str) -> int:
+        """Position of joint ``name`` in :attr:`joints` (KeyError when unknown)."""
+        try:
+            return self.joints.index(name)
+        except ValueError:
+            raise KeyError(f"unknown joint {name!r}") from None
+
+    def body_id(self, name: str) -> int:
+        """MuJoCo body id of a robot link (KeyError when unknown or not a robot body)."""
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid < 0 or bid not in self.robot_bodies:
+            raise KeyError(f"unknown robot body {name!r}")
+        return bid
+
+    def initial_data(self) -> mujoco.MjData:
+        """MjData at the reference posture, zero velocity, actuators commanding that posture."""
+        data = mujoco.MjData(self.model)
+        data.qpos[self.qpos_adr] = self.reference
+        data.ctrl[self.actuator_ids] = self.reference
+        mujoco.mj_forward(self.model, data)
+        return data
+
+
+# ---------------------------------------------------------------- URDF -> MjSpec
+
+def resolve_package_paths(urdf: str, package_dirs: Sequence[Path]) -> str:
+    """Replace ``package://pkg/rest`` by the first existing ``<dir>/pkg/rest`` (MuJoCo has no ROS)."""
+
+    def repl(m: re.Match[str]) -> str:
+        rel = m.group(1)
+        for d in package_dirs:
+            candidate = Path(d) / rel
+            if candidate.exists():
+                return f'filename="{candidate}"'
+        raise FileNotFoundError(f"mesh package://{rel} not found under {', '.join(map(str, package_dirs))}")
+
+    return re.sub(r'filename="package://([^"]+)"', repl, urdf)
+
+
+def _with_compiler(urdf: str) -> str:
+    """Insert MuJoCo's URDF extension: keep static bodies, drop visual geoms, keep URDF inertias."""
+    start = urdf.index("<robot")
+    end = urdf.index(">", start) + 1
+    ext = '<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="false"/></mujoco>'
+    return urdf[:end] + ext + urdf[end:]
+
+
+def srdf_disabled_pairs(srdf: Path | None) -> set[frozenset[str]]:
+    """``<disable_collisions link1 link2>`` pairs of an SRDF file."""
+    if srdf is None:
+        return set()
+    root = ET.parse(srdf).getroot()
+    return {frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")}
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
+def _lock_joint(spec: mujoco.MjSpec, name: str, value: float) -> None:
+    """Remove a hinge/slide joint, welding its body to the parent at ``value``."""
+    joint = spec.joint(name)
+    if joint is None:
+        raise KeyError(f"locked joint {name!r} is not in the model")
+    body = joint.parent
+    axis = np.asarray(joint.axis, float)
+    axis = axis / np.linalg.norm(axis)
+    jpos = np.asarray(joint.pos, float)
+    rot = np.zeros(9)
+    if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+        dq = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(dq, axis, value)
+        mujoco.mju_quat2Mat(rot, dq)
+        rb = np.zeros(9)
+        mujoco.mju_quat2Mat(rb, np.asarray(body.quat, float))
+        # rotation about the joint axis through jpos (body frame): p' = p + R_b (jpos - R(dq) jpos)
+        body.pos = np.asarray(body.pos, float) + rb.reshape(3, 3) @ (jpos - rot.reshape(3, 3) @ jpos)
+        body.quat = _quat_mul(body.quat, dq)
+    elif joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+        rb = np.zeros(9)
+        mujoco.mju_quat2Mat(rb, np.asarray(body.quat, float))
+        body.pos = np.asarray(body.pos, float) + rb.reshape(3, 3) @ (axis * value)
+    else:
+        raise ValueError(f"cannot lock joint {name!r} of type {joint.type}")
+    spec.delete(joint)
+
+
+def robot_spec(profile: object) -> mujoco.MjSpec:
+    """MjSpec of the profile's URDF with locked joints welded (no actuators, no collision setup)."""
+    urdf = Path(profile.urdf_path).read_text()  # type: ignore[attr-defined]
+    spec = mujoco.MjSpec.from_string(_with_compiler(resolve_package_paths(urdf, profile.package_dirs)))  # type: ignore[attr-defined]
+    if getattr(profile, "base", "fixed") != "fixed":
+        raise ValueError("the sim supports fixed-base profiles only (upper body)")
+    active = set(profile.active_joints)  # type: ignore[attr-defined]
+    locked = dict(profile.locked_joints)  # type: ignore[attr-defined]
+    for joint in list(spec.joints):
+        if joint.name not in active and joint.name not in locked:
+            locked[joint.name] = 0.0
+    for name, value in locked.items():
+        _lock_joint(spec, name, value)
+    return spec
+
+
+# ---------------------------------------------------------------- collision pairs
+
+def _body_names_with_geoms(spec: mujoco.MjSpec) -> list[str]:
+    return [b.name for b in spec.bodies if b.name != "world" and len(b.geoms) > 0]
+
+
+def _rigid_group(model: mujoco.MjModel) -> np.ndarray:
+    """For each body, the id of the nearest ancestor (or itself) that has a joint: bodies with the
+    same group never move relative to each other."""
+    group = np.zeros(model.nbody, dtype=int)
+    for b in range(model.nbody):
+        a = b
+        while a != 0 and model.body_jntnum[a] == 0:
+            a = model.body_parentid[a]
+        group[b] = a
+    return group
+
+
+def self_collision_pairs(profile: object, model: mujoco.MjModel, bodies: Iterable[str]) -> list[tuple[str, str]]:
+    """Link pairs to check: links with geometry (filtered by ``collision.links`` globs), minus pairs
+    rigidly attached to each other, parent/child links, SRDF- and profile-disabled pairs."""
+    col = profile.collision  # type: ignore[attr-defined]
+    if not col.enabled:
+        return []
+    names = [b for b in bodies if not col.links or any(fnmatch.fnmatchcase(b, p) for p in col.links)]
+    disabled = srdf_disabled_pairs(profile.srdf_path) if col.use_srdf else set()  # type: ignore[attr-defined]
+    disabled |= {frozenset(p) for p in col.disabled_pairs}
+    group = _rigid_group(model)
+    ids = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names}
+    pairs = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            ia, ib = ids[a], ids[b]
+            if group[ia] == group[ib] or frozenset((a, b)) in disabled:
+                continue
+            if group[model.body_parentid[group[ia]]] == group[ib] or group[model.body_parentid[group[ib]]] == group[ia]:
+                continue  # adjacent rigid groups: joined by one joint, their geometry touches by design
+            pairs.append((a, b))
+    return pairs
+
+
+def _name_geoms(spec: mujoco.MjSpec) -> dict[str, list[str]]:
+    """Give every robot geom a name ``<link>/<k>``; returns link -> geom names."""
+    out: dict[str, list[str]] = {}
+    for body in spec.bodies:
+        if body.name == "world":
+            continue
+        for k, geom in enumerate(body.geoms):
+            if not geom.name:
+                geom.name = f"{body.name}/{k}"
+            geom.contype = ROBOT_CONTYPE
+            geom.conaffinity = ROBOT_CONAFFINITY
+            out.setdefault(body.name, []).append(geom.name)
+    return out
+
+
+def _touching_pairs(model: mujoco.MjModel, data: mujoco.MjData) -> set[frozenset[str]]:
+    touching = set()
+    for c in data.contact[: data.ncon]:
+        b1 = model.body(model.geom_bodyid[c.geom1]).name
+        b2 = model.body(model.geom_bodyid[c.geom2]).name
+        if c.dist < 0:
+            touching.add(frozenset((b1, b2)))
+    return touching
+
+
+# ---------------------------------------------------------------- the builder
+
+def _limits(model: mujoco.MjModel, joint_ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.array([model.jnt_range[j, 0] if model.jnt_limited[j] else -np.inf for j in joint_ids])
+    hi = np.array([model.jnt_range[j, 1] if model.jnt_limited[j] else np.inf for j in joint_ids])
+    return lo, hi
+
+
+def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001, passive: bool = True,
+                self_collision: bool = True) -> SimModel:
+    """Compile the MuJoCo model of ``profile`` (a :class:`kagami.retarget.profile.RobotProfile`).
+
+    ``scene`` adds a floor, a table with graspable objects and a bin; ``passive=False`` zeroes the
+    URDF's joint damping and friction (pure rigid-body dynamics, e.g. to compare with Pinocchio);
+    ``self_collision=False`` skips the self-collision pairs.
+    """
+    if not timestep > 0:
+        raise ValueError(f"timestep must be positive, got {timestep}")
+    joints = tuple(profile.active_joints)  # type: ignore[attr-defined]
+    unit = from_params(joints, profile.actuators)  # type: ignore[attr-defined]
+    spec = robot_spec(profile)
+    spec.option.timestep = timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.modelname = str(getattr(profile, "name", "robot"))
+    link_geoms = _name_geoms(spec)
+    if not passive:
+        for joint in spec.joints:
+            joint.damping = np.zeros_like(np.atleast_1d(joint.damping))
+            joint.frictionloss = 0.0
+    for i, name in enumerate(joints):
+        joint = spec.joint(name)
+        if joint is None:
+            raise KeyError(f"active joint {name!r} is not in the model")
+        gain, bias = mujoco_gain_bias(float(unit.kp[i]), float(unit.kv[i]))
+        act = spec.add_actuator()
+        act.name = name
+        act.target = name
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm = [gain] + [0.0] * 9
+        act.biasprm = list(bias) + [0.0] * 7
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-float(unit.tau_max[i]), float(unit.tau_max[i])]
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE  # the unit's limit is the torque limit
+    robot_names = {b.name for b in spec.bodies if b.name != "world"}
+    objects: tuple[str, ...] = ()
+    if scene:
+        from .scene import add_scene, lowest_point
+
+        objects = add_scene(spec, lowest_point(spec))
+    base_model = spec.compile()
+    robot_links = [b for b in _body_names_with_geoms(spec) if b in robot_names]
+    pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []
+
+    # explicit pairs, then drop those already touching at the reference posture
+    def add_pairs(selected: Sequence[tuple[str, str]]) -> None:
+        for a, b in selected:
+            for ga in link_geoms.get(a, []):
+                for gb in link_geoms.get(b, []):
+                    pair = spec.add_pair()
+                    pair.geomname1 = ga
+                    pair.geomname2 = gb
+                    pair.name = f"{ga}|{gb}"
+
+    add_pairs(pairs)
+    model = spec.compile()
+    qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in joints], dtype=int)
+    reference = _reference(profile, model, joints)
+    data = mujoco.MjData(model)
+    data.qpos[qadr] = reference
+    mujoco.mj_forward(model, data)
+    touching = _touching_pairs(model, data)
+    dropped = [p for p in pairs if frozenset(p) in touching]
+    if dropped:
+        for p in list(spec.pairs):
+            a, b = p.name.split("|")
+            if frozenset((a.split("/")[0], b.split("/")[0])) in {frozenset(d) for d in dropped}:
+                spec.delete(p)
+        model = spec.compile()
+    return _finish(profile, model, joints, unit, reference, robot_names, objects,
+                   tuple(p for p in pairs if p not in dropped), tuple(dropped))
+
+
+def _reference(profile: object, model: mujoco.MjModel, joints: Sequence[str]) -> np.ndarray:
+    ref = dict(getattr(profile, "reference_posture", {}))
+    jid = [model.joint(n).id for n in joints]
+    lo, hi = _limits(model, jid)
+    return np.clip(np.array([ref.get(n, 0.0) for n in joints], dtype=float), lo, hi)
+
+
+def _finish(profile: object, model: mujoco.MjModel, joints: tuple[str, ...], unit: PositionControlUnit,
+            reference: np.ndarray, robot_names: set[str], objects: tuple[str, ...],
+            pairs: tuple[tuple[str, str], ...], dropped: tuple[tuple[str, str], ...]) -> SimModel:
+    jid = [model.joint(n).id for n in joints]
+    lo, hi = _limits(model, jid)
+    vel = dict(getattr(profile, "velocity_limits", {}))
+    velocity = np.array([vel.get(n, np.inf) for n in joints], dtype=float)
+    hands = {}
+    for side, hand in dict(getattr(profile, "hands", {})).items():
+        hands[side] = HandJoints(side, tuple(joints.index(j) for j in hand.joints), tuple(hand.open), tuple(hand.closed))
+    robot = frozenset(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in robot_names)
+    return SimModel(
+        model=model, joints=joints,
+        qpos_adr=np.array([model.jnt_qposadr[j] for j in jid], dtype=int),
+        dof_adr=np.array([model.jnt_dofadr[j] for j in jid], dtype=int),
+        actuator_ids=np.array([model.actuator(n).id for n in joints], dtype=int),
+        lower=lo, upper=hi, velocity_limit=velocity, unit=unit, hands=hands, reference=reference,
+        robot_bodies=robot, objects=objects, self_pairs=pairs, dropped_pairs=dropped,
+        locked=dict(profile.locked_joints))  # type: ignore[attr-defined]

@@ -1,0 +1,118 @@
+"""The scene of the paper's first experiment (Sec. IX, Fig. 6): a table in front of the robot with
+a few graspable objects and a bin, on a floor. Off by default (``--scene``).
+
+Positions are in the world frame, which is the robot base frame (x forward, y left, z up, origin
+at the base link); the floor sits just under the robot's lowest point at the locked leg posture.
+Scene geoms collide with the robot and with each other (contype 1, conaffinity 3, see
+:mod:`kagami.sim.model`). Sizes suit Talos (gripper opening about 8 cm, arm reach about 0.6 m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+WORLD_CONTYPE = 1
+WORLD_CONAFFINITY = 3
+TABLE_HEIGHT = 0.78
+"""Table top above the floor [m] (the base link of Talos in half-sitting is about 1.0 m up)."""
+
+
+@dataclass(frozen=True)
+class Graspable:
+    name: str
+    shape: str  # box | cylinder | sphere
+    size: tuple[float, ...]
+    xy: tuple[float, float]
+    mass: float
+    rgba: tuple[float, float, float, float]
+
+
+OBJECTS: tuple[Graspable, ...] = (
+    Graspable("cube", "box", (0.025, 0.025, 0.025), (0.45, 0.25), 0.10, (0.9, 0.2, 0.2, 1.0)),
+    Graspable("can", "cylinder", (0.03, 0.05), (0.50, 0.0), 0.15, (0.2, 0.6, 0.9, 1.0)),
+    Graspable("ball", "sphere", (0.03,), (0.45, -0.15), 0.08, (0.2, 0.8, 0.3, 1.0)),
+)
+"""Graspable objects: name, geom type, MuJoCo half-sizes, table position (x, y), mass [kg]."""
+
+TABLE_CENTER = (0.55, 0.1)
+TABLE_HALF = (0.20, 0.40, 0.02)
+BIN_CENTER = (0.45, -0.45)
+BIN_HALF = (0.10, 0.10, 0.06)
+BIN_WALL = 0.005
+
+
+def lowest_point(spec: mujoco.MjSpec) -> float:
+    """Lowest z of the robot's collision geometry (axis-aligned boxes) at qpos = 0."""
+    model = spec.copy().compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    low = np.inf
+    for g in range(model.ngeom):
+        center, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        corners = center + signs * half
+        z = data.geom_xpos[g, 2] + corners @ data.geom_xmat[g].reshape(3, 3)[2]
+        low = min(low, float(z.min()))
+    return low if np.isfinite(low) else 0.0
+
+
+def _geom(body: mujoco.MjsBody, name: str, gtype: mujoco.mjtGeom, size: tuple[float, ...],
+          pos: tuple[float, float, float], rgba: tuple[float, float, float, float]) -> mujoco.MjsGeom:
+    g = body.add_geom()
+    g.name = name
+    g.type = gtype
+    g.size = list(size) + [0.0] * (3 - len(size))
+    g.pos = list(pos)
+    g.rgba = list(rgba)
+    g.contype = WORLD_CONTYPE
+    g.conaffinity = WORLD_CONAFFINITY
+    g.condim = 4 if name.startswith("obj") else 3
+    g.friction = [1.0, 0.01, 0.001]
+    return g
+
+
+_SHAPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+           "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
+
+
+def add_scene(spec: mujoco.MjSpec, floor_z: float) -> tuple[str, ...]:
+    """Add floor, table, bin and :data:`OBJECTS` to ``spec``; returns the graspable objects' names."""
+    world = spec.worldbody
+    floor_z = floor_z - 0.002
+    _geom(world, "floor", mujoco.mjtGeom.mjGEOM_PLANE, (3.0, 3.0, 0.05), (0.0, 0.0, floor_z), (0.8, 0.8, 0.8, 1.0))
+    top = floor_z + TABLE_HEIGHT
+    table = world.add_body()
+    table.name = "table"
+    table.pos = [TABLE_CENTER[0], TABLE_CENTER[1], top - TABLE_HALF[2]]
+    _geom(table, "table/top", mujoco.mjtGeom.mjGEOM_BOX, TABLE_HALF, (0.0, 0.0, 0.0), (0.6, 0.4, 0.2, 1.0))
+    leg_h = (TABLE_HEIGHT - 2 * TABLE_HALF[2]) / 2
+    for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+        _geom(table, f"table/leg{k}", mujoco.mjtGeom.mjGEOM_BOX, (0.02, 0.02, leg_h),
+              (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03), -TABLE_HALF[2] - leg_h), (0.5, 0.3, 0.2, 1.0))
+    bin_body = world.add_body()
+    bin_body.name = "bin"
+    bin_body.pos = [BIN_CENTER[0], BIN_CENTER[1], top + BIN_HALF[2]]
+    hx, hy, hz = BIN_HALF
+    w = BIN_WALL
+    grey = (0.3, 0.3, 0.35, 1.0)
+    _geom(bin_body, "bin/bottom", mujoco.mjtGeom.mjGEOM_BOX, (hx, hy, w), (0.0, 0.0, -hz + w), grey)
+    for k, (size, pos) in enumerate((((w, hy, hz), (hx - w, 0.0, 0.0)), ((w, hy, hz), (-hx + w, 0.0, 0.0)),
+                                     ((hx, w, hz), (0.0, hy - w, 0.0)), ((hx, w, hz), (0.0, -hy + w, 0.0)))):
+        _geom(bin_body, f"bin/wall{k}", mujoco.mjtGeom.mjGEOM_BOX, size, pos, grey)
+    names = []
+    for obj in OBJECTS:
+        body = world.add_body()
+        body.name = obj.name
+        half_z = obj.size[-1] if obj.shape != "sphere" else obj.size[0]
+        body.pos = [obj.xy[0], obj.xy[1], top + half_z + 0.001]
+        body.add_freejoint()
+        g = _geom(body, f"obj/{obj.name}", _SHAPES[obj.shape], obj.size, (0.0, 0.0, 0.0), obj.rgba)
+        g.mass = obj.mass
+        names.append(obj.name)
+    light = world.add_light()
+    light.pos = [0.0, 0.0, 3.0]
+    light.dir = [0.0, 0.0, -1.0]
+    return tuple(names)
