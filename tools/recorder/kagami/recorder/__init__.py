@@ -1,0 +1,1 @@
+"""Kagami recorder."""
