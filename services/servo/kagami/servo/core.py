@@ -1,0 +1,282 @@
+"""The servo's functional core: one 200 Hz tick from the newest state, the reference FIFO and
+operator commands to a position command for the position-controlled robot.
+
+Per tick: dynamics terms at the measured state (``dynamics``); the momentum observer and the
+contact detector on every new state (``observer``); one reference from the jitter FIFO (``fifo``);
+the mode state machine (``modes``); then the torque of the current mode —
+
+* tracking: computed torque (Eqs. 20-22) on the reference clamped to the joint limits, blended
+  from the posture at resume (``blend``);
+* floating: gravity compensation only;
+* halted: computed torque holding the posture at halt time with zero velocity;
+* estop, or no trustworthy state (stale, non-finite result): a direct position hold of the latched
+  posture — the robot's own position loop holds it, no model involved;
+
+saturation (``safety``) and the torque-to-position transformer (``transformer``). Inputs arrive on
+other threads (``on_state``/``on_reference``/``on_command`` only store them); everything else runs
+in :meth:`ServoCore.tick` on the loop thread. No Zenoh, no runtime: tested on its own.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import modes
+from .blend import Blend
+from .control import Gains, computed_torque, gravity_compensation, resolved_acceleration
+from .dynamics import Dynamics
+from .fifo import JitterFifo
+from .observer import ContactDetector, MomentumObserver
+from .safety import Limits, all_finite, clamp_reference, saturate_torque
+from .transformer import Strategy, UnitParams, transform
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    rate_hz: float = 200.0
+    kp: float = 100.0
+    ref_timeout_s: float = 0.1
+    state_timeout_s: float = 0.1
+    blend_s: float = 1.0
+    fifo_depth: int = 2
+    fifo_capacity: int = 8
+    observer_gain: float = 40.0
+    contact_threshold: float = 6.0
+    contact_release: float = 3.0
+    contact_ticks: int = 2
+    lead_s: float = 0.0025
+    strategy: Strategy | None = None
+    auto_start: bool = True
+    friction_model: bool = True
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A joint-space sample in the servo's joint order, with its timing and trace."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    third: np.ndarray
+    """Measured torque (state) or reference acceleration (reference)."""
+    stamp_ns: int
+    recv_ns: int
+    trace: Any = None
+
+
+@dataclass(frozen=True)
+class TickResult:
+    position: np.ndarray
+    velocity: np.ndarray | None
+    tau: np.ndarray | None
+    mode_changed: bool
+    trace: Any
+
+
+class NameMap:
+    """Maps a message's joint names onto the servo's joint order (cached per name list)."""
+
+    def __init__(self, names: tuple[str, ...], *, allow_extra: bool) -> None:
+        self.names = names
+        self.allow_extra = allow_extra
+        self._cache: dict[tuple[str, ...], np.ndarray] = {}
+
+    def index(self, names: list[str] | tuple[str, ...]) -> np.ndarray:
+        key = tuple(names)
+        ix = self._cache.get(key)
+        if ix is None:
+            pos = {n: i for i, n in enumerate(key)}
+            missing = [n for n in self.names if n not in pos]
+            if missing:
+                raise ValueError(f"missing joints: {', '.join(missing)}")
+            extra = [n for n in key if n not in set(self.names)]
+            if extra and not self.allow_extra:
+                raise ValueError(f"unknown joints: {', '.join(extra)}")
+            ix = np.array([pos[n] for n in self.names], dtype=int)
+            if len(self._cache) < 16:
+                self._cache[key] = ix
+        return ix
+
+
+class ServoCore:
+    def __init__(self, dyn: Dynamics, unit: UnitParams, limits: Limits, cfg: CoreConfig) -> None:
+        self.dyn = dyn
+        self.names = dyn.names
+        self.unit = unit.select(self.names)
+        self.limits = limits
+        self.cfg = cfg
+        self.gains = Gains.critical(cfg.kp)
+        self.strategy: Strategy = cfg.strategy or self.unit.default_strategy()
+        n = len(self.names)
+        self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
+        self.observer = MomentumObserver(n, cfg.observer_gain)
+        self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
+        self.mode = modes.ModeState(auto_start=cfg.auto_start)
+        self._state_map = NameMap(self.names, allow_extra=True)
+        self._ref_map = NameMap(self.names, allow_extra=False)
+        self._lock = threading.Lock()
+        self._state: Sample | None = None
+        self._observed: Sample | None = None
+        self._commands: deque[modes.Command] = deque(maxlen=16)
+        self._blend: Blend | None = None
+        self._hold: np.ndarray | None = None
+        self.residual = 0.0
+        self.residual_joint = ""
+        self.tracking_error_max = 0.0
+        self.damping = dyn.model.damping[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
+        self.coulomb = dyn.model.friction[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
+        self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
+                      "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
+                      "position_holds": 0}
+
+    # ------------------------------------------------------------ inputs (any thread)
+    def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
+                 recv_ns: int, trace: Any = None) -> None:
+        """Store the newest robot state (raises ValueError when joints are missing)."""
+        try:
+            ix = self._state_map.index(names)
+        except ValueError:
+            self.stats["state_rejected"] += 1
+            raise
+        s = Sample(np.asarray(q, float)[ix], np.asarray(qd, float)[ix], np.asarray(tau, float)[ix], stamp_ns,
+                   recv_ns, trace)
+        with self._lock:
+            if self._state is not None and stamp_ns <= self._state.stamp_ns:
+                self.stats["state_rejected"] += 1
+                raise ValueError("robot state out of order (stamp not newer than the last one)")
+            self._state = s
+
+    def on_reference(self, names: list[str], q: list[float], qd: list[float], qdd: list[float], *, source: str,
+                     seq: int, stamp_ns: int, recv_ns: int, trace: Any = None) -> None:
+        """Queue a joint reference (raises ValueError for a wrong joint set or out-of-order seq)."""
+        try:
+            ix = self._ref_map.index(names)
+        except ValueError:
+            self.stats["ref_rejected"] += 1
+            raise
+        s = Sample(np.asarray(q, float)[ix], np.asarray(qd, float)[ix], np.asarray(qdd, float)[ix], stamp_ns,
+                   recv_ns, trace)
+        if not self.fifo.push(s, source=source, seq=seq, stamp_ns=stamp_ns, arrival_ns=recv_ns):
+            self.stats["ref_rejected"] += 1
+            raise ValueError(f"reference out of order (seq {seq} from {source})")
+
+    def on_command(self, action: modes.Command) -> None:
+        with self._lock:
+            self._commands.append(action)
+
+    # ------------------------------------------------------------ the tick (loop thread)
+    def _friction(self, qd: np.ndarray) -> np.ndarray:
+        """Physical-joint losses from the URDF: viscous b q̇ plus smoothed Coulomb f_c tanh(q̇/ε)."""
+        return self.damping * qd + self.coulomb * np.tanh(qd / 0.02)
+
+    def _observe(self, s: Sample, H: np.ndarray, C: np.ndarray, g: np.ndarray) -> None:
+        if s is self._observed:
+            return
+        self._observed = s
+        r = self.observer.update(s.stamp_ns / 1e9, H, C, g, s.qd, s.third - self._friction(s.qd))
+        i = int(np.argmax(np.abs(r)))
+        self.residual = float(abs(r[i]))
+        self.residual_joint = self.names[i]
+        was = self.detector.contact
+        if self.detector.update(self.residual) and not was:
+            self.stats["contacts"] += 1
+
+    def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
+        if self._hold is None:
+            self._hold = q.copy()
+        self.stats["position_holds"] += 1
+        return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
+
+    def tick(self, now_ns: int) -> TickResult | None:
+        """One servo period; None until a first robot state has arrived."""
+        with self._lock:
+            s = self._state
+            commands = list(self._commands)
+            self._commands.clear()
+        if s is None:
+            return None
+        self.stats["ticks"] += 1
+        state_fresh = (now_ns - s.recv_ns) / 1e9 <= self.cfg.state_timeout_s
+        fault = None
+        try:
+            t = self.dyn.terms(s.q, s.qd, coriolis_matrix=True)
+            if not all_finite(t.H, t.c, t.g, t.C):
+                raise FloatingPointError("non-finite dynamics terms")
+            if state_fresh:
+                self._observe(s, t.H, t.C, t.g)  # type: ignore[arg-type]
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+            fault, t = f"non-finite dynamics: holding ({exc})", None
+        ref = self.fifo.pop()
+        last = self.fifo.last_arrival_ns()
+        ref_fresh = ref is not None and last is not None and (now_ns - last) / 1e9 <= self.cfg.ref_timeout_s
+        inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
+                                  contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
+        before = self.mode
+        for c in commands or [None]:
+            self.mode = modes.step(self.mode, inputs, c, now_ns)
+        changed = (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
+        if self.mode.mode != before.mode:
+            self.stats["mode_changes"] += 1
+            self._enter(self.mode.mode, s.q, now_ns)
+        self.tracking_error_max = 0.0
+        mode = self.mode.mode
+        if mode == "estop" or t is None or not state_fresh:
+            return self._position_hold(s.q, s.trace, changed)
+        if mode == "tracking":
+            assert ref is not None
+            q_r, qd_r, clamped = clamp_reference(self.limits, ref.q, ref.qd)
+            qdd_r = ref.third
+            self.stats["ref_clamped"] += int(clamped > 0)
+            if self._blend is not None:
+                if self._blend.done(now_ns):
+                    self._blend = None
+                else:
+                    q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
+            alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
+            # friction feed-forward (URDF losses): viscous on the measured, Coulomb on the reference velocity
+            tau = computed_torque(t.H, t.c, t.g, alpha) + self.damping * s.qd + self.coulomb * np.tanh(qd_r / 0.02)
+            self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
+            trace = ref.trace
+        elif mode == "floating":
+            tau = gravity_compensation(t.g)
+            trace = s.trace
+        else:  # halted: hold the posture at halt time, zero velocity
+            assert self._hold is not None
+            alpha = resolved_acceleration(self.gains, self._hold, np.zeros_like(s.q), np.zeros_like(s.q), s.q, s.qd)
+            tau = computed_torque(t.H, t.c, t.g, alpha) + self.damping * s.qd
+            trace = s.trace
+        tau, nsat = saturate_torque(self.limits, tau)
+        self.stats["torque_saturated"] += int(nsat > 0)
+        age = max(0.0, (now_ns - s.recv_ns) / 1e9)
+        pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, age_s=age, lead_s=self.cfg.lead_s)
+        if not all_finite(pos, vel, tau):
+            self.stats["nonfinite_holds"] += 1
+            before = self.mode
+            self.mode = modes.step(self.mode, modes.ModeInputs(ref_fresh, False, True, True,
+                                                               "non-finite command: holding"), None, now_ns)
+            if self.mode.mode != before.mode:
+                self._enter(self.mode.mode, s.q, now_ns)
+            return self._position_hold(s.q, s.trace, True)
+        return TickResult(pos, vel, tau, changed, trace)
+
+    def _enter(self, mode: str, q: np.ndarray, now_ns: int) -> None:
+        if mode == "tracking":
+            self._blend = Blend(q.copy(), now_ns, self.cfg.blend_s)
+            self._hold = None
+        elif mode in ("halted", "estop"):
+            self._hold = q.copy()
+            self._blend = None
+            if mode == "halted":
+                self.fifo.clear()
+        else:
+            self._blend = None
+            self._hold = None
+
+    def counters(self) -> dict[str, int]:
+        c = self.fifo.counters
+        return {**self.stats, "fifo_underruns": c.underruns, "fifo_overflows": c.overflows,
+                "ref_out_of_order": c.out_of_order, "observer_resets": self.observer.resets}

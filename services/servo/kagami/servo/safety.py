@@ -1,0 +1,58 @@
+"""Saturation and NaN/Inf guards applied before the torque-to-position transformer.
+
+Beyond the paper (safety as a teleoperation user expects): the reference is clamped to the joint
+position and velocity limits, the desired torque to the per-joint torque limit, and any
+non-finite value makes the servo hold instead of commanding it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint limits, arrays of the servo's joint order (radians, rad/s, N·m)."""
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qd_max: np.ndarray
+    tau_max: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.q_min)
+        for name in ("q_max", "qd_max", "tau_max"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"limits: {name} has {len(getattr(self, name))} entries, expected {n}")
+        if np.any(self.q_min > self.q_max):
+            raise ValueError("limits: q_min > q_max for some joint")
+        if np.any(self.qd_max <= 0) or np.any(self.tau_max <= 0):
+            raise ValueError("limits: velocity and torque limits must be positive")
+
+
+def all_finite(*arrays: np.ndarray | None) -> bool:
+    """True when every given array holds only finite numbers (None entries are skipped)."""
+    return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def clamp_reference(limits: Limits, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Clamp a reference to the position and velocity limits; returns (q, qd, clamped joint count).
+
+    At a position limit the reference velocity pointing further out is zeroed, so the servo never
+    drives a joint into its stop.
+    """
+    qc = np.clip(q, limits.q_min, limits.q_max)
+    qdc = np.clip(qd, -limits.qd_max, limits.qd_max)
+    at_min = (qc <= limits.q_min) & (qdc < 0)
+    at_max = (qc >= limits.q_max) & (qdc > 0)
+    qdc = np.where(at_min | at_max, 0.0, qdc)
+    clamped = int(np.count_nonzero((qc != q) | (qdc != qd)))
+    return qc, qdc, clamped
+
+
+def saturate_torque(limits: Limits, tau: np.ndarray) -> tuple[np.ndarray, int]:
+    """Clamp the desired torque to ±tau_max; returns (tau, saturated joint count)."""
+    out = np.clip(tau, -limits.tau_max, limits.tau_max)
+    return out, int(np.count_nonzero(out != tau))

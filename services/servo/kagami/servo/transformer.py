@@ -1,0 +1,137 @@
+"""Torque-to-position transformer (paper Section VIII, Fig. 4): the inverse model of the robot's
+position control unit, and the unit model it inverts.
+
+The position control unit of each joint is modelled as a position loop and a velocity loop
+around the motor (the right block of Fig. 4), which in parallel form delivers
+
+    τ = sat( k_p (q_c − q) + k_f q̇_c − k_d q̇ + b,  ±τ_max )
+
+for a position command q_c and velocity command q̇_c (k_f = k_d when the unit takes velocity
+feed-forward, 0 when it ignores it). The parameters are *identified* (``identify.py``), never read
+from the robot's source. The transformer inverts this model so the joint delivers a desired τ_d:
+
+* ``velocity`` strategy (the paper's): command the actual position (q_c = q̂, the position loop
+  contributes nothing) and the instantaneous velocity command q̇_c = (τ_d + k_d q̇ − b) / k_f;
+* ``position`` strategy (units without velocity input): q̇_c = q̇ when k_f > 0 (the velocity loop
+  is neutral) and q_c = q̂ + (τ_d − (k_f − k_d) q̇ − b) / k_p.
+
+q̂ = q + q̇ (age + lead) predicts the position over the command's hold interval: ``age`` is how old
+the measured state is, ``lead`` (typically half a servo period) centres the held command on the
+interval so the *average* delivered torque over the hold equals τ_d.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+Strategy = Literal["velocity", "position"]
+FORMAT = "kagami-servo-unit-params/1"
+
+
+@dataclass(frozen=True)
+class UnitParams:
+    """Identified position control unit parameters, per joint (arrays in ``names`` order)."""
+
+    names: tuple[str, ...]
+    kp: np.ndarray
+    kd: np.ndarray
+    kf: np.ndarray
+    bias: np.ndarray
+    tau_max: np.ndarray
+    fit_rms: np.ndarray
+    """RMS torque residual of the fit (N·m), a quality figure."""
+    meta: dict | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        for f in ("kp", "kd", "kf", "bias", "tau_max", "fit_rms"):
+            a = getattr(self, f)
+            if a.shape != (n,):
+                raise ValueError(f"unit params: {f} has shape {a.shape}, expected ({n},)")
+            if not np.all(np.isfinite(a) | (np.isinf(a) & (f == "tau_max"))):
+                raise ValueError(f"unit params: {f} must be finite")
+        if np.any(self.kp <= 0):
+            bad = [self.names[i] for i in np.flatnonzero(self.kp <= 0)]
+            raise ValueError(f"unit params: position gain must be positive (joints {', '.join(bad)})")
+
+    def select(self, names: list[str] | tuple[str, ...]) -> UnitParams:
+        """The parameters of ``names`` in that order (KeyError naming the missing joints)."""
+        index = {n: i for i, n in enumerate(self.names)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise KeyError(f"unit parameters lack joints: {', '.join(missing)} (re-run `kagami servo identify`)")
+        ix = np.array([index[n] for n in names], dtype=int)
+        return UnitParams(tuple(names), self.kp[ix], self.kd[ix], self.kf[ix], self.bias[ix], self.tau_max[ix],
+                          self.fit_rms[ix], self.meta)
+
+    def default_strategy(self) -> Strategy:
+        """``velocity`` when every joint takes a velocity command (k_f clearly > 0), else ``position``."""
+        return "velocity" if bool(np.all(self.kf > 0.2 * np.maximum(self.kd, 1e-9))) and np.all(self.kf > 0) \
+            else "position"
+
+    # ------------------------------------------------------------ file format
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "meta": self.meta or {}, "joints": {
+            n: {"kp": float(self.kp[i]), "kd": float(self.kd[i]), "kf": float(self.kf[i]), "bias": float(self.bias[i]),
+                "tau_max": None if not np.isfinite(self.tau_max[i]) else float(self.tau_max[i]),
+                "fit_rms": float(self.fit_rms[i])}
+            for i, n in enumerate(self.names)}}
+
+    @staticmethod
+    def from_json(data: dict) -> UnitParams:
+        if data.get("format") != FORMAT:
+            raise ValueError(f"not a unit parameter file (format {data.get('format')!r}, expected {FORMAT!r})")
+        joints = data["joints"]
+        names = tuple(joints)
+
+        def col(k: str, none: float = np.nan) -> np.ndarray:
+            return np.array([none if joints[n][k] is None else float(joints[n][k]) for n in names])
+        return UnitParams(names, col("kp"), col("kd"), col("kf"), col("bias"), col("tau_max", np.inf), col("fit_rms"),
+                          data.get("meta") or {})
+
+    def save(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+    @staticmethod
+    def load(path: Path) -> UnitParams:
+        try:
+            return UnitParams.from_json(json.loads(Path(path).read_text()))
+        except (KeyError, TypeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: malformed unit parameter file: {exc}") from None
+
+
+def unit_torque(p: UnitParams, q_c: np.ndarray, qd_c: np.ndarray | None, q: np.ndarray,
+                qd: np.ndarray) -> np.ndarray:
+    """The modelled position control unit: torque it delivers for a command at state (q, q̇)."""
+    vel = np.zeros_like(q) if qd_c is None else qd_c
+    return np.clip(p.kp * (q_c - q) + p.kf * vel - p.kd * qd + p.bias, -p.tau_max, p.tau_max)
+
+
+def predicted_position(q: np.ndarray, qd: np.ndarray, age_s: float, lead_s: float) -> np.ndarray:
+    """q̂ = q + q̇ (age + lead): the position at the middle of the coming hold interval."""
+    return q + qd * (max(age_s, 0.0) + lead_s)
+
+
+def transform(p: UnitParams, tau_d: np.ndarray, q: np.ndarray, qd: np.ndarray, *, strategy: Strategy,
+              age_s: float = 0.0, lead_s: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
+    """Position (and velocity) command that makes the unit deliver ``tau_d`` (inverse of :func:`unit_torque`).
+
+    ``tau_d`` should already be within ±τ_max (``safety.saturate_torque``); beyond it the unit
+    saturates anyway.
+    """
+    q_hat = predicted_position(q, qd, age_s, lead_s)
+    if strategy == "velocity":
+        if np.any(p.kf <= 0):
+            raise ValueError("velocity strategy needs a unit that takes velocity commands (k_f > 0)")
+        return q_hat, (tau_d + p.kd * qd - p.bias) / p.kf
+    if strategy == "position":
+        if np.all(p.kf > 0):
+            return q_hat + (tau_d - (p.kf - p.kd) * qd - p.bias) / p.kp, qd.copy()
+        return q_hat + (tau_d + p.kd * qd - p.bias) / p.kp, None
+    raise ValueError(f"unknown transformer strategy {strategy!r}")
