@@ -9,6 +9,7 @@ Pattern syntax (one pattern = elements separated by spaces; a trailing ``?`` = o
 
 from __future__ import annotations
 
+import functools
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,7 +90,8 @@ class Grammar:
         """Every word used by the phrases of ``category``."""
         return {t for p in self.categories.get(category, ()) for t in p.tokens}
 
-    def vocabulary(self) -> set[str]:
+    @functools.cached_property
+    def vocabulary(self) -> frozenset[str]:
         """Every word the grammar knows (for the 'not in the grammar' rejection reason)."""
         out = set(self.numbers.words())
         for phrases in self.categories.values():
@@ -101,7 +103,7 @@ class Grammar:
         patterns = [p for r in self.rules for p in r.patterns] + [p for ps in self.subpatterns.values() for p in ps]
         for pattern in patterns:
             out |= {e.name for e in pattern.elements if e.kind == "word"}
-        return out
+        return frozenset(out)
 
     def examples(self) -> tuple[str, ...]:
         return tuple(e for r in self.rules for e in r.examples)

@@ -24,7 +24,7 @@ def closest_phrasings(tokens: tuple[str, ...], g: Grammar, n: int = 3) -> list[s
 
 def unknown_words(tokens: tuple[str, ...], g: Grammar) -> list[str]:
     """Words of ``tokens`` that no phrase of the grammar uses (numbers in digits are known)."""
-    vocab = g.vocabulary()
+    vocab = g.vocabulary
     seen: list[str] = []
     for t in tokens:
         if t not in vocab and not _DIGITS.match(t) and t not in seen:
