@@ -209,6 +209,8 @@ def parse_bvh(text: str, *, fps: float | None = None, scale: float | None = None
 def load_bvh(path: str | Path, fps: float | None = None, scale: float | None = None) -> Clip:
     """Read a BVH file (raises FileNotFoundError, or BVHError when it is malformed)."""
     p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"BVH file {p} does not exist")
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
     except IsADirectoryError:

@@ -1,14 +1,264 @@
-"""Kagami perception service: wiring to Zenoh (not implemented yet, see issue 6)."""
+"""Kagami perception service: the human body keypoint and head pose streams (paper Secs. III, VI).
+
+Publishes ``human/keypoints`` (BodyKeypoints, ~14 Hz) and ``human/head`` (HeadPose, ~20 Hz).
+Subscribes ``perception/control`` (SourceControl) so the console can choose the synthetic
+demonstrator or a BVH clip and start/stop the body stream. Body and head sources are chosen
+independently:
+
+  --body synthetic | bvh:FILE | none
+  --head synthetic | video:FILE | camera:INDEX | none
+
+Leading positional words are a shorthand: ``bvh FILE`` sets the body source, ``video FILE`` and
+``camera INDEX`` the head source, ``synthetic`` both (e.g. ``python -m kagami.perception bvh
+clip.bvh --fps 60``).
+"""
 
 from __future__ import annotations
 
 import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
 
-from kagami.runtime.service import not_implemented
+from kagami.protocol import BodyKeypoints, HeadPose, SourceControl
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node
+from kagami.runtime.service import EXIT_USAGE, run_service
+
+from . import bvh
+from .headpose import AngleConfig
+from .headsource import make_head_source
+from .sensor import SensorParams
+from .sources import BodyPlayer, bvh_body, parse_source, resolve_clip, synthetic_body
+
+_DEV_CLIP_DIR = Path(__file__).resolve().parents[4].parent / "shared" / "data" / "mocap"
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    body: str = opt("synthetic", "body source: synthetic | bvh:FILE | none")
+    head: str = opt("synthetic", "head source: synthetic | video:FILE | camera:INDEX | none")
+    body_rate_hz: float = opt(14.0, "BodyKeypoints rate (paper: about 14 Hz)")
+    head_rate_hz: float = opt(20.0, "HeadPose rate (paper: about 20 Hz)")
+    fps: float | None = opt(None, "BVH frame-rate override (the CMU clip's 120 fps header plays ~2x fast: use 60)")
+    loop: bool = opt(True, "loop BVH clips and video files (false: play once, then publish nothing)")
+    anchor: Literal["first", "follow"] = opt("first", "BVH human-frame origin: fixed at the first frame, "
+                                                      "or following the feet every frame")
+    gesture: str = opt("", "synthetic: repeat one gesture (idle, wave, reach_forward, raise_both, point, "
+                           "clap); empty cycles through all")
+    autostart: bool = opt(True, "publish the body stream from the start (false: wait for a start request)")
+    clip_dir: str = opt("", "directory of BVH clips the console may request (default: the --body clip's "
+                            "directory, else ../shared/data/mocap of a development checkout)")
+    noise_m: float = opt(0.0, "sensor model: Gaussian keypoint noise, standard deviation in metres")
+    dropout: float = opt(0.0, "sensor model: probability that a body frame is lost")
+    point_dropout: float = opt(0.0, "sensor model: probability that one keypoint is missing (confidence 0)")
+    latency_s: float = opt(0.0, "sensor model: body frames show the person this many seconds ago")
+    seed: int = opt(0, "sensor model random seed")
+    focal_px: float | None = opt(None, "face tracker focal length in pixels (default: the frame width)")
+    pan_sign: float = opt(1.0, "+1: face moving to the image right is pan > 0 (camera facing the operator); "
+                               "-1 for a mirrored camera")
+    tilt_sign: float = opt(1.0, "+1: face moving up in the image is tilt > 0")
+    face_smoothing: float = opt(0.6, "face box smoothing: weight of each new detection (1 = none)")
+    face_hold_frames: int = opt(2, "frames without a face bridged before the face is reported lost")
+    face_lose_frames: int = opt(20, "frames without a face before the tracked person is forgotten")
+    control_max_age_s: float = opt(5.0, "ignore SourceControl requests older than this (wall clock; 0: never)")
+
+
+def _clip_dir(cfg: PerceptionConfig) -> str:
+    if cfg.clip_dir:
+        return cfg.clip_dir
+    body = parse_source(cfg.body, "body")
+    if body.kind == "bvh":
+        return str(Path(body.arg).resolve().parent)
+    return str(_DEV_CLIP_DIR) if _DEV_CLIP_DIR.is_dir() else ""
+
+
+class Perception:
+    """Wires the body player and the head source to Zenoh."""
+
+    def __init__(self, node: Node, cfg: PerceptionConfig) -> None:
+        for name in ("body_rate_hz", "head_rate_hz"):
+            if not getattr(cfg, name) > 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be positive")
+        self.node = node
+        self.cfg = cfg
+        self.clip_dir = _clip_dir(cfg)
+        body_spec = parse_source(cfg.body, "body")
+        head_spec = parse_source(cfg.head, "head")
+        sensor = SensorParams(cfg.noise_m, cfg.dropout, cfg.point_dropout, cfg.latency_s, cfg.seed)
+        if body_spec.kind == "bvh":
+            source = bvh_body(body_spec.arg, fps=cfg.fps, loop=cfg.loop, anchor=cfg.anchor)
+        elif body_spec.kind == "synthetic":
+            source = synthetic_body(cfg.gesture)
+        else:
+            source = None
+        self.player = BodyPlayer(source, sensor, running=cfg.autostart)
+        self.head = make_head_source(head_spec, angles=AngleConfig(cfg.focal_px, cfg.pan_sign, cfg.tilt_sign),
+                                     tracker_config=self._tracker_config(head_spec.kind), loop=cfg.loop)
+        self._head_t0: float | None = None
+        self._head_done = False
+        self._head_tracked: bool | None = None
+        self._last_control: dict[str, int] = {}
+        self._control_lock = threading.Lock()
+        self.counts = {"body_frames": 0, "head_frames": 0, "head_untracked": 0, "control_rejected": 0,
+                       "control_stale": 0}
+        self.keypoints = node.publisher("human/keypoints", BodyKeypoints)
+        self.head_pub = node.publisher("human/head", HeadPose)
+        node.subscribe("perception/control", SourceControl, self.on_control)
+        node.add_counters(self.counters)
+        node.rate_loop(cfg.body_rate_hz, self.body_tick, name="body")
+        if self.head is not None:
+            node.rate_loop(cfg.head_rate_hz, self.head_tick, name="head")
+        node.log.info(f"body {self.player.source_name} at {cfg.body_rate_hz:g} Hz"
+                      f"{'' if self.player.running else ' (waiting for start)'}, head "
+                      f"{self.head.name if self.head else 'none'} at {cfg.head_rate_hz:g} Hz; "
+                      f"clips from {self.clip_dir or '(none)'}")
+
+    def _tracker_config(self, kind: str):  # noqa: ANN202
+        if kind not in ("video", "camera"):
+            return None
+        from .face import TrackerConfig
+
+        return TrackerConfig(smoothing=self.cfg.face_smoothing, hold_frames=self.cfg.face_hold_frames,
+                             lose_frames=self.cfg.face_lose_frames)
+
+    # -------------------------------------------------------------- health
+    def counters(self) -> dict[str, int]:
+        out = dict(self.counts)
+        out["sensor_frames_dropped"] = self.player.sensor.frames_dropped
+        out["sensor_points_dropped"] = self.player.sensor.points_dropped
+        out["source_switches"] = self.player.switches
+        tracker = getattr(self.head, "tracker", None)
+        if tracker is not None:
+            out["face_acquisitions"] = tracker.acquisitions
+        return out
+
+    def _status(self) -> None:
+        parts = [f"body {self.player.source_name} {'playing' if self.player.running else 'stopped'}"]
+        if self.player.finished:
+            parts[0] = f"body {self.player.source_name} finished"
+        if self.head is not None:
+            parts.append(f"head {self.head.name} " + ("ended" if self._head_done else
+                                                      "tracked" if self._head_tracked is not False else "face lost"))
+        self.node.message = "; ".join(parts)[:500]
+        self.node.state = "degraded" if (self._head_tracked is False or self._head_done) else "ok"
+
+    # -------------------------------------------------------------- body stream
+    def body_tick(self, now_ns: int) -> None:
+        was_running = self.player.running
+        reading = self.player.tick(now_ns / 1e9)
+        if reading is None:
+            if was_running and self.player.finished:
+                self.node.log.info(f"body source {self.player.source_name} finished")
+                self._status()
+            return
+        self.keypoints.put(BodyKeypoints(header=self.keypoints.header(), names=list(bvh.DESCRIPTORS),
+                                         points=reading.points.tolist(), confidence=reading.confidence.tolist()))
+        self.counts["body_frames"] += 1
+
+    # -------------------------------------------------------------- head stream
+    def head_tick(self, now_ns: int) -> None:
+        if self.head is None or self._head_done:
+            return
+        if self._head_t0 is None:
+            self._head_t0 = now_ns / 1e9
+        sample = self.head.sample(now_ns / 1e9 - self._head_t0)
+        if sample is None:
+            if getattr(getattr(self.head, "frames", None), "ended", False):
+                self._head_done = True
+                self.node.log.info(f"head source {self.head.name} ended")
+                self._status()
+            return
+        self.head_pub.put(HeadPose(header=self.head_pub.header(), pan=sample.pan, tilt=sample.tilt,
+                                   tracked=sample.tracked))
+        self.counts["head_frames"] += 1
+        if not sample.tracked:
+            self.counts["head_untracked"] += 1
+        if sample.tracked != self._head_tracked:
+            self._head_tracked = sample.tracked
+            self.node.log.info(f"face {'tracked' if sample.tracked else 'lost'}")
+            self._status()
+
+    # -------------------------------------------------------------- control
+    def _reject(self, counter: str, why: str) -> None:
+        self.counts[counter] += 1
+        self.node.log.warning(f"source control rejected: {why}")
+        self.node.message = f"source control rejected: {why}"[:500]
+
+    def on_control(self, msg: SourceControl) -> None:
+        h = msg.header
+        age = (time.time_ns() - h.wall_ns) / 1e9
+        with self._control_lock:
+            if self.cfg.control_max_age_s > 0 and age > self.cfg.control_max_age_s:
+                return self._reject("control_stale", f"request is {age:.1f} s old")
+            last = self._last_control.get(h.source)
+            if last is not None and h.seq <= last:
+                return self._reject("control_stale", f"out of order (seq {h.seq} after {last})")
+            self._last_control[h.source] = h.seq
+            if msg.action == "stop":
+                self.player.stop()
+                self.node.log.info("body stream stopped by request")
+            elif msg.source == "synthetic":
+                try:
+                    self.player.start(synthetic_body(msg.item))
+                except ValueError as exc:
+                    return self._reject("control_rejected", str(exc))
+                self.node.log.info(f"body stream started: {self.player.source_name}")
+            else:
+                try:
+                    if msg.item:
+                        path, fps = resolve_clip(msg.item, self.clip_dir)
+                        source = bvh_body(path, fps=fps if fps is not None else self.cfg.fps, loop=self.cfg.loop,
+                                          anchor=self.cfg.anchor)
+                        self.player.start(source)
+                    elif self.player.source_name.startswith("bvh:"):
+                        self.player.start()
+                    else:
+                        raise ValueError("a bvh start request needs an item (clip name under the clip directory)")
+                except (OSError, ValueError) as exc:
+                    return self._reject("control_rejected", str(exc))
+                self.node.log.info(f"body stream started: {self.player.source_name}")
+            self._status()
+        return None
+
+    def close(self) -> None:
+        if self.head is not None:
+            self.head.close()
+
+
+def setup(node: Node, cfg: PerceptionConfig) -> Perception:
+    return Perception(node, cfg)
+
+
+def expand_positional(argv: list[str]) -> list[str]:
+    """``bvh FILE`` / ``video FILE`` / ``camera INDEX`` / ``synthetic`` leading words -> flags."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv) and not argv[i].startswith("-"):
+        word = argv[i]
+        if word == "synthetic":
+            out += ["--body", "synthetic", "--head", "synthetic"]
+            i += 1
+            continue
+        if word in ("bvh", "video", "camera") and i + 1 < len(argv):
+            flag = "--body" if word == "bvh" else "--head"
+            out += [flag, f"{word}:{argv[i + 1]}"]
+            i += 2
+            continue
+        raise ValueError(f"unknown source word {word!r} "
+                         "(use: bvh FILE | video FILE | camera INDEX | synthetic, or --body/--head)")
+    return out + argv[i:]
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("perception", "issue 6")
+    try:
+        args = expand_positional(list(sys.argv[1:] if argv is None else argv))
+    except ValueError as exc:
+        print(f"kagami-perception: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    return run_service("perception", PerceptionConfig, setup, args, description=__doc__)
 
 
 if __name__ == "__main__":
