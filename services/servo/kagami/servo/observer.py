@@ -36,6 +36,7 @@ class MomentumObserver:
         self._p0: np.ndarray | None = None
         self._integral = np.zeros(n)
         self._last_t: float | None = None
+        self._last_beta: np.ndarray | None = None
         self.resets = 0
 
     def reset(self) -> None:
@@ -43,14 +44,19 @@ class MomentumObserver:
         self._integral[:] = 0.0
         self.r[:] = 0.0
         self._last_t = None
+        self._last_beta = None
 
     def update(self, t: float, H: np.ndarray, C: np.ndarray, g: np.ndarray, qd: np.ndarray,
                tau: np.ndarray) -> np.ndarray:
         """Feed one sample at time ``t`` (s); returns the residual r (N·m per joint).
 
+        τ, q and q̇ are samples of continuous signals (the measured actuator torque), so the
+        integral uses the trapezoid rule between consecutive samples.
+
         A gap longer than ``max_gap_s`` (or time going backwards) restarts the observer.
         """
         p = H @ qd
+        beta = tau + C.T @ qd - g
         if self._p0 is None or self._last_t is None or not (0.0 < t - self._last_t <= self.max_gap_s):
             if self._p0 is not None:
                 self.resets += 1
@@ -58,10 +64,12 @@ class MomentumObserver:
             self._integral[:] = 0.0
             self.r[:] = 0.0
             self._last_t = t
+            self._last_beta = beta
             return self.r
         dt = t - self._last_t
         self._last_t = t
-        self._integral += dt * (tau + C.T @ qd - g + self.r)
+        self._integral += dt * (0.5 * (beta + self._last_beta) + self.r)  # trapezoid on sampled signals
+        self._last_beta = beta
         self.r = self.gain * (p - self._p0 - self._integral)
         return self.r
 
