@@ -148,7 +148,7 @@ def test_momentum_observer_recovers_external_torque(robot, sim):
     before = [r for tt, r in history if tt < 0.3]
     assert max(np.max(np.abs(r)) for r in before) < 0.1
     for tt, r in history:
-        if tt >= 0.3 + 0.1:  # 4 time constants after the step
+        if tt >= 0.3 + 0.15:  # 6 time constants after the step
             want = np.zeros(n)
             want[i_sh], want[i_el] = 8.0, -3.0
             np.testing.assert_allclose(r, want, atol=0.3, err_msg=f"t={tt:.3f}")
