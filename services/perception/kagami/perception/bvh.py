@@ -455,7 +455,7 @@ def sample_times(duration: float, rate: float, *, loop: bool = False, n: int | N
         count = n if n is not None else int(math.floor(duration * rate)) + 1
         t = np.arange(count) / rate
         return np.mod(t, duration) if duration > 0 else np.zeros(count)
-    count = int(math.floor(duration * rate + 1e-9)) + 1
+    count = int(math.floor(duration * rate + 1e-4)) + 1  # tolerate rounded Frame Time headers
     if n is not None:
         count = min(count, n)
     return np.arange(count) / rate
