@@ -16,8 +16,8 @@ import numpy as np
 
 WORLD_CONTYPE = 1
 WORLD_CONAFFINITY = 3
-TABLE_HEIGHT = 0.78
-"""Table top above the floor [m] (the base link of Talos in half-sitting is about 1.0 m up)."""
+TABLE_HEIGHT = 0.80
+"""Table top above the floor [m] (the base link of Talos in half-sitting is about 1.06 m up)."""
 
 
 @dataclass(frozen=True)
@@ -31,15 +31,15 @@ class Graspable:
 
 
 OBJECTS: tuple[Graspable, ...] = (
-    Graspable("cube", "box", (0.025, 0.025, 0.025), (0.45, 0.25), 0.10, (0.9, 0.2, 0.2, 1.0)),
-    Graspable("can", "cylinder", (0.03, 0.05), (0.50, 0.0), 0.15, (0.2, 0.6, 0.9, 1.0)),
-    Graspable("ball", "sphere", (0.03,), (0.45, -0.15), 0.08, (0.2, 0.8, 0.3, 1.0)),
+    Graspable("cube", "box", (0.025, 0.025, 0.025), (0.40, 0.25), 0.10, (0.9, 0.2, 0.2, 1.0)),
+    Graspable("can", "cylinder", (0.03, 0.05), (0.45, 0.0), 0.15, (0.2, 0.6, 0.9, 1.0)),
+    Graspable("ball", "sphere", (0.03,), (0.40, -0.15), 0.08, (0.2, 0.8, 0.3, 1.0)),
 )
 """Graspable objects: name, geom type, MuJoCo half-sizes, table position (x, y), mass [kg]."""
 
-TABLE_CENTER = (0.55, 0.1)
-TABLE_HALF = (0.20, 0.40, 0.02)
-BIN_CENTER = (0.45, -0.45)
+TABLE_CENTER = (0.45, 0.0)
+TABLE_HALF = (0.20, 0.55, 0.02)
+BIN_CENTER = (0.42, -0.42)
 BIN_HALF = (0.10, 0.10, 0.06)
 BIN_WALL = 0.005
 

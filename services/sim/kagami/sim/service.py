@@ -1,14 +1,187 @@
-"""Kagami sim service: wiring to Zenoh (not implemented yet, see issue 4)."""
+"""Kagami sim service: MuJoCo plays the position-controlled humanoid (issue 4).
+
+Subscribes to joint commands, hand commands and external pushes; steps the physics at 1 kHz with
+one position control unit per joint, paced to real time (or ``--speed``); publishes the joint state
+at 200 Hz and ground-truth contacts at 20 Hz. See services/sim/README.md.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
+from collections import deque
+from dataclasses import dataclass
 
-from kagami.runtime.service import not_implemented
+import numpy as np
+
+from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, JointCommand, JointState,
+                             ObjectPose, Trace)
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node
+from kagami.runtime.service import run_service
+
+from .command import CommandError, CommandState, closure_of, hand_targets, validate_command
+from .contacts import object_poses, robot_contacts
+from .model import build_model
+from .pacing import Pacer, RealTimeFactor
+from .physics import Simulator
+
+FREE_RUN_BUDGET = 0.8
+"""Free-running: fraction of each tick spent stepping (the rest publishes and sleeps)."""
+FREE_RUN_CHUNK = 10
+INBOX = 1000
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    profile: str = opt("talos", "robot profile: a name (talos, g1) or a path to a profile .toml")
+    physics_hz: float = opt(1000.0, "physics rate (1 / MuJoCo timestep), Hz")
+    speed: float = opt(1.0, "simulated seconds per wall second; 0 = free-running (as fast as possible)")
+    state_hz: float = opt(200.0, "JointState publication rate (wall clock), Hz; also the command/step tick")
+    contacts_hz: float = opt(20.0, "ContactReport publication rate, Hz")
+    command_timeout_s: float = opt(0.2, "a joint command older than this (wall clock) makes the robot hold")
+    scene: bool = opt(False, "add the table, graspable objects and bin of the paper's first experiment")
+    self_collision: bool = opt(True, "simulate the profile's self-collision pairs")
+    passive: bool = opt(True, "keep the URDF's joint damping and friction (the physical joint)")
+
+
+class SimService:
+    """Wiring of the pure simulation core to the bus (one loop thread owns the simulator)."""
+
+    def __init__(self, node: Node, cfg: SimConfig) -> None:
+        if not (cfg.physics_hz > 0 and cfg.state_hz > 0 and cfg.contacts_hz > 0):
+            raise ValueError("rates must be positive")
+        if cfg.state_hz > cfg.physics_hz:
+            raise ValueError("--state-hz cannot exceed --physics-hz")
+        from kagami.retarget.profile import ProfileError, load_profile
+
+        try:
+            profile = load_profile(cfg.profile)
+        except ProfileError as exc:
+            raise ValueError(str(exc)) from None
+        self.node = node
+        self.cfg = cfg
+        self.sim_model = build_model(profile, scene=cfg.scene, timestep=1.0 / cfg.physics_hz,
+                                     passive=cfg.passive, self_collision=cfg.self_collision)
+        self.sim = Simulator(self.sim_model)
+        self.commands = CommandState(self.sim_model, cfg.command_timeout_s)
+        self.pacer = Pacer(self.sim.dt, cfg.speed)
+        self.rtf = RealTimeFactor()
+        self.contact_every = max(1, round(cfg.state_hz / cfg.contacts_hz))
+        self.inbox: deque[object] = deque(maxlen=INBOX)
+        self.origin: Trace | None = None
+        self.last_stamp: dict[str, int] = {}
+        self.ticks = 0
+        self.names = list(self.sim_model.joints)
+        self.state_pub = node.publisher("robot/state", JointState)
+        self.contacts_pub = node.publisher("sim/contacts", ContactReport, express=False)
+        node.subscribe("robot/command", JointCommand, self._enqueue)
+        node.subscribe("robot/hands", HandCommand, self._enqueue)
+        node.subscribe("sim/wrench", ExternalWrench, self._enqueue)
+        node.add_counters(self.counters)
+        node.rate_loop(cfg.state_hz, self.tick, name="sim")
+        node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.names),
+                                            "self_pairs": len(self.sim_model.self_pairs),
+                                            "scene": cfg.scene, "speed": cfg.speed})
+
+    # -------------------------------------------------------------- input (Zenoh threads)
+    def _enqueue(self, msg: object) -> None:
+        if len(self.inbox) == self.inbox.maxlen:
+            self.node.metrics.count("inbox_overflow")
+        self.inbox.append(msg)
+
+    # -------------------------------------------------------------- the loop (one thread)
+    def _handle(self, msg: object, wall: float) -> None:
+        m = self.node.metrics
+        if isinstance(msg, JointCommand):
+            src, stamp = msg.header.source, msg.header.stamp_ns
+            if stamp <= self.last_stamp.get(src, -1):
+                m.count("commands_out_of_order")
+                return
+            try:
+                targets = validate_command(self.sim_model, msg.names, msg.position, msg.velocity)
+            except CommandError as exc:
+                self.node.count_error("commands_rejected", "robot/command", exc)
+                return
+            self.last_stamp[src] = stamp
+            if targets.clamped:
+                m.count("commands_clamped_values", targets.clamped)
+            self.commands.apply(targets, wall)
+            self.origin = msg.header.trace()
+            m.count("commands_applied")
+        elif isinstance(msg, HandCommand):
+            try:
+                targets = hand_targets(self.sim_model, msg.side, closure_of(msg.action, msg.closure))
+            except CommandError as exc:
+                self.node.count_error("hand_commands_rejected", "robot/hands", exc)
+                return
+            self.commands.apply(targets, joint_command=False)
+            m.count("hand_commands_applied")
+        elif isinstance(msg, ExternalWrench):
+            try:
+                self.sim.push(msg.body, np.array(msg.force), np.array(msg.torque), msg.duration_s)
+            except (KeyError, ValueError) as exc:
+                self.node.count_error("wrenches_rejected", "sim/wrench", exc)
+                return
+            m.count("wrenches_applied")
+
+    def tick(self, now_ns: int) -> None:
+        wall = now_ns / 1e9
+        while self.inbox:
+            self._handle(self.inbox.popleft(), wall)
+        q, _, _ = self.sim.state()
+        holding = self.commands.check(wall, q)
+        self.sim.set_targets(self.commands.position, self.commands.velocity)
+        if self.pacer.free:
+            deadline = time.monotonic() + FREE_RUN_BUDGET / self.cfg.state_hz
+            while time.monotonic() < deadline:
+                self.sim.advance(FREE_RUN_CHUNK)
+        else:
+            self.sim.advance(self.pacer.steps_due(wall, self.sim.time))
+        self.rtf.add(time.monotonic(), self.sim.time)
+        self._publish_state()
+        if self.ticks % self.contact_every == 0:
+            self._publish_contacts()
+        self.ticks += 1
+        self._report(wall, holding)
+
+    def _publish_state(self) -> None:
+        q, qd, tau = self.sim.state()
+        self.state_pub.put(JointState(header=self.state_pub.header(self.origin), names=self.names,
+                                      q=q.tolist(), qd=qd.tolist(), tau=tau.tolist()))
+
+    def _publish_contacts(self) -> None:
+        data = self.sim.data
+        contacts = [Contact(body=c.body, other=c.other, force=list(c.force), position=list(c.position))
+                    for c in robot_contacts(self.sim_model, data)]
+        objects = [ObjectPose(name=o.name, position=list(o.position), quaternion=list(o.quaternion))
+                   for o in object_poses(self.sim_model, data)]
+        self.contacts_pub.put(ContactReport(header=self.contacts_pub.header(), contacts=contacts,
+                                            applied=self.sim.applied(), objects=objects))
+
+    def _report(self, wall: float, holding: bool) -> None:
+        rtf = self.rtf.value()
+        if holding:
+            age = self.commands.age(wall) or 0.0
+            self.node.state = "degraded"
+            self.node.message = f"holding: last joint command {age:.2f} s ago; rtf={rtf:.2f}"
+        else:
+            self.node.state = "ok"
+            self.node.message = f"rtf={rtf:.2f} sim_time={self.sim.time:.1f}s"
+
+    def counters(self) -> dict[str, int]:
+        return {"rtf_percent": int(round(100 * self.rtf.value())), "sim_time_ms": int(1000 * self.sim.time),
+                "physics_steps": self.sim.steps, "holding": int(self.commands.holding),
+                "command_timeouts": self.commands.timeouts, "lag_drops": self.pacer.lag_drops,
+                "instabilities": self.sim.instabilities, "wrenches_capped": self.sim.wrenches.capped}
+
+
+def setup(node: Node, cfg: SimConfig) -> None:
+    SimService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("sim", "issue 4")
+    return run_service("sim", SimConfig, setup, argv, description=__doc__ or "")
 
 
 if __name__ == "__main__":

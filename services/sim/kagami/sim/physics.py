@@ -1,0 +1,77 @@
+"""Stepping the simulated robot: position control units driven by the command targets, external
+pushes, and the measured joint state (q, qd, actuator torque).
+
+:class:`Simulator` owns one ``MjData``. Each :meth:`Simulator.advance` call holds the unit targets
+constant (they are set from :class:`kagami.sim.command.CommandState` before the call) and steps
+MuJoCo in C (``mj_step`` with ``nstep``), splitting the steps where a push starts or ends.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from .actuator import mujoco_ctrl
+from .model import SimModel
+from .wrench import Push, WrenchSchedule
+
+
+class Simulator:
+    """One simulated robot (single-threaded; the service's loop owns it)."""
+
+    def __init__(self, sim: SimModel, data: mujoco.MjData | None = None) -> None:
+        self.sim = sim
+        self.model = sim.model
+        self.data = data if data is not None else sim.initial_data()
+        self.dt = float(self.model.opt.timestep)
+        self.wrenches = WrenchSchedule(self.model.nbody)
+        self.steps = 0
+        self.instabilities = 0
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def set_targets(self, position: np.ndarray, velocity: np.ndarray) -> None:
+        """Command every position control unit (arrays over ``SimModel.joints``)."""
+        self.data.ctrl[self.sim.actuator_ids] = mujoco_ctrl(self.sim.unit, position, velocity)
+
+    def push(self, body: str, force: np.ndarray, torque: np.ndarray, duration: float) -> Push:
+        """Push robot ``body`` from now for ``duration`` s (KeyError for an unknown body)."""
+        return self.wrenches.add(body, self.sim.body_id(body), force, torque, self.time, duration)
+
+    def advance(self, nstep: int) -> None:
+        """Step the physics ``nstep`` times (pushes switched on and off at their step)."""
+        left = int(nstep)
+        while left > 0:
+            t = self.time
+            self.data.xfrc_applied[:] = self.wrenches.xfrc(t)
+            change = self.wrenches.next_change(t)
+            k = left if math.isinf(change) else max(1, min(left, math.ceil((change - t) / self.dt - 1e-9)))
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            left -= k
+            self.steps += k
+        self.data.xfrc_applied[:] = self.wrenches.xfrc(self.time)
+        if not np.all(np.isfinite(self.data.qpos)):
+            self._recover()
+
+    def _recover(self) -> None:
+        """Numerical blow-up (should not happen): reset to the reference posture, count it."""
+        self.instabilities += 1
+        t = self.time
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.sim.qpos_adr] = self.sim.reference
+        self.data.time = t
+        mujoco.mj_forward(self.model, self.data)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Measured (q, qd, tau) of ``SimModel.joints``; tau is the units' output torque."""
+        d = self.data
+        return (d.qpos[self.sim.qpos_adr].copy(), d.qvel[self.sim.dof_adr].copy(),
+                d.actuator_force[self.sim.actuator_ids].copy())
+
+    def applied(self) -> list[str]:
+        """Names of the bodies pushed right now."""
+        return sorted({p.body for p in self.wrenches.active(self.time)})

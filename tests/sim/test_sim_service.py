@@ -1,0 +1,168 @@
+"""Contract tests: the sim service as a real process on a real Zenoh bus (loopback)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState, ServiceHealth
+
+pytestmark = pytest.mark.timeout(120)
+
+ELBOW = "arm_left_4_joint"
+PAN = "head_2_joint"
+
+
+def _q(state: JointState, name: str) -> float:
+    return state.q[state.names.index(name)]
+
+
+def _counter(health: ServiceHealth, name: str) -> int:
+    return health.counters.get(name, 0)
+
+
+@pytest.fixture
+def sim(bus, start_service):
+    """A paced sim (real time) with a long command timeout, plus collectors for its outputs."""
+    def start(*args: str):
+        state = bus.collect("robot/state", JointState)
+        health = bus.collect("health/sim", ServiceHealth)
+        contacts = bus.collect("sim/contacts", ContactReport)
+        proc = start_service("sim", *args, timeout=60)
+        state.wait_count(1, timeout=30)
+        return proc, state, health, contacts
+    return start
+
+
+def _send(pub, msg_factory, times: int = 3, gap: float = 0.05) -> None:
+    """Publish a few times (the first put after matching may be lost)."""
+    assert pub.wait_matched(10)
+    for _ in range(times):
+        pub.put(msg_factory())
+        time.sleep(gap)
+
+
+def test_state_stream_and_position_command_is_reached(bus, sim):
+    proc, state, health, _ = sim("--command-timeout-s", "5")
+    first = state.messages[0]
+    assert ELBOW in first.names and len(first.q) == len(first.qd) == len(first.tau) == len(first.names)
+    cmd = bus.publisher("robot/command", JointCommand)
+    _send(cmd, lambda: JointCommand(header=cmd.header(), names=[ELBOW, PAN], position=[-1.2, 0.3]))
+    reached = state.wait_for(lambda s: abs(_q(s, ELBOW) + 1.2) < 0.03 and abs(_q(s, PAN) - 0.3) < 0.01,
+                             timeout=20)
+    assert reached.header.origin is not None  # traced back to the command
+    # rate ~200 Hz (wall clock; generous bounds for a loaded machine)
+    n0, t0 = len(state.messages), time.monotonic()
+    time.sleep(1.0)
+    rate = (len(state.messages) - n0) / (time.monotonic() - t0)
+    assert 80 < rate < 260
+    h = health.wait_for(lambda h: _counter(h, "commands_applied") >= 1 and "rtf_percent" in h.counters, timeout=10)
+    assert h.loop is not None and h.state == "ok"
+    assert proc.stop() == 0
+
+
+def test_stale_command_stream_makes_the_robot_hold(bus, sim):
+    proc, state, health, _ = sim("--command-timeout-s", "0.2")
+    cmd = bus.publisher("robot/command", JointCommand)
+    assert cmd.wait_matched(10)
+    # a moving command stream (elbow ramps at 0.5 rad/s), then silence
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 1.5:
+        t = time.monotonic() - t0
+        cmd.put(JointCommand(header=cmd.header(), names=[ELBOW], position=[-0.6 - 0.5 * t], velocity=[-0.5]))
+        time.sleep(0.01)
+    h = health.wait_for(lambda h: _counter(h, "holding") == 1, timeout=10)
+    assert h.state == "degraded" and "holding" in h.message
+    assert _counter(h, "command_timeouts") >= 1
+    time.sleep(0.3)
+    a = state.messages[-1]
+    time.sleep(0.5)
+    b = state.messages[-1]
+    assert abs(_q(a, ELBOW) - _q(b, ELBOW)) < 2e-3  # holds still
+    assert _q(b, ELBOW) < -0.9  # where the stream left it, not back at the start
+    # a fresh command ends the hold
+    _send(cmd, lambda: JointCommand(header=cmd.header(), names=[ELBOW], position=[-0.6]), times=5)
+    health.wait_for(lambda h: _counter(h, "holding") == 0 and h.state == "ok", timeout=10)
+    proc.stop()
+
+
+def test_push_displaces_the_arm_into_the_table_and_contact_appears(bus, sim):
+    proc, state, health, contacts = sim("--scene", "true")
+    report = contacts.wait_for(lambda r: len(r.objects) == 3, timeout=20)
+    assert {o.name for o in report.objects} == {"cube", "can", "ball"}
+    assert not any(c.body.startswith("gripper_left") for c in report.contacts)
+    q_before = state.messages[-1]
+    push = bus.publisher("sim/wrench", ExternalWrench)
+    assert push.wait_matched(10)
+    push.put(ExternalWrench(header=push.header(), body="gripper_left_base_link", force=[150.0, 0.0, 0.0],
+                            duration_s=1.5))
+    hit = contacts.wait_for(lambda r: "gripper_left_base_link" in r.applied and any(
+        c.body.startswith("gripper_left") and c.other == "table" and c.force[0] < -5.0 for c in r.contacts),
+        timeout=20)
+    assert hit is not None  # the table pushes the hand back (-x)
+    pushed = state.messages[-1]
+    moved = max(abs(a - b) for a, b in zip(pushed.q, q_before.q))
+    assert moved > 0.03
+    # after the push ends the hand leaves the table and the applied list empties
+    contacts.wait_for(lambda r: not r.applied and not any(c.body.startswith("gripper_left") for c in r.contacts),
+                      timeout=20)
+    rejected = ExternalWrench(header=push.header(), body="no_such_link", force=[1.0, 0.0, 0.0])
+    push.put(rejected)
+    health.wait_for(lambda h: _counter(h, "wrenches_rejected") >= 1 and _counter(h, "wrenches_applied") >= 1,
+                    timeout=10)
+    proc.stop()
+
+
+def test_gripper_closes_and_opens(bus, sim):
+    proc, state, health, _ = sim()
+    hands = bus.publisher("robot/hands", HandCommand)
+    _send(hands, lambda: HandCommand(header=hands.header(), side="left", action="close"))
+    state.wait_for(lambda s: _q(s, "gripper_left_joint") < -0.9, timeout=20)
+    assert abs(_q(state.messages[-1], "gripper_right_joint")) < 0.05  # the other hand did not move
+    _send(hands, lambda: HandCommand(header=hands.header(), side="both", action="open"))
+    state.wait_for(lambda s: _q(s, "gripper_left_joint") > -0.1, timeout=20)
+    _send(hands, lambda: HandCommand(header=hands.header(), side="right", action="close", closure=0.5))
+    state.wait_for(lambda s: abs(_q(s, "gripper_right_joint") + 0.5) < 0.1, timeout=20)
+    proc.stop()
+
+
+def test_malformed_commands_are_counted_and_ignored(bus, sim):
+    proc, state, health, _ = sim("--command-timeout-s", "5")
+    cmd = bus.publisher("robot/command", JointCommand)
+    assert cmd.wait_matched(10)
+    q0 = _q(state.messages[-1], ELBOW)
+    for _ in range(3):
+        bus.put_raw("robot/command", b"\x00garbage")
+        bus.put_raw("robot/command", b'{"header": {"source": "x", "seq": 0, "stamp_ns": 1, "wall_ns": 1}, '
+                                     b'"names": ["arm_left_4_joint"], "position": [NaN]}')
+        cmd.put(JointCommand(header=cmd.header(), names=["no_such_joint"], position=[0.0]))
+        time.sleep(0.05)
+    h = health.wait_for(lambda h: _counter(h, "decode_errors:robot/command") >= 4
+                        and _counter(h, "commands_rejected") >= 2, timeout=15)
+    assert _counter(h, "commands_applied") == 0
+    assert abs(_q(state.messages[-1], ELBOW) - q0) < 0.03  # nothing moved (beyond settling under gravity)
+    # out of range: clamped to the joint limit (elbow upper limit is 0), counted
+    _send(cmd, lambda: JointCommand(header=cmd.header(), names=[ELBOW], position=[2.0]))
+    health.wait_for(lambda h: _counter(h, "commands_clamped_values") >= 1, timeout=10)
+    s = state.wait_for(lambda s: _q(s, ELBOW) > -0.05, timeout=20)
+    assert _q(s, ELBOW) <= 0.02
+    # the service is still alive and publishing
+    n = len(state.messages)
+    state.wait_count(n + 20, timeout=10)
+    assert proc.proc.poll() is None
+    proc.stop()
+
+
+def test_free_running_reports_a_real_time_factor_above_one(bus, sim):
+    proc, state, health, _ = sim("--speed", "0")
+    h = health.wait_for(lambda h: _counter(h, "rtf_percent") > 100, timeout=20)
+    assert "rtf=" in h.message
+    proc.stop()
+
+
+def test_unknown_profile_exits_with_a_clear_error(bus, start_service):
+    p = start_service("sim", "--profile", "no_such_robot", wait=False)
+    code = p.proc.wait(60)
+    assert code == 2
+    assert "unknown robot" in p.output()
