@@ -18,8 +18,8 @@ from kagami.protocol import keys as keymod
 from kagami.protocol import schema as schemamod
 from kagami.protocol.codec import parse_encoding, to_builtins
 
-from ..runtime import config as cfgmod
-from ..runtime.node import Node
+from kagami.runtime import config as cfgmod
+from kagami.runtime.node import Node
 
 
 def _parser(prog: str, description: str) -> argparse.ArgumentParser:
@@ -74,7 +74,7 @@ def echo_main(argv: Sequence[str]) -> int:
             if args.count and received[0] >= args.count:
                 done.set()
 
-    from ..runtime.shutdown import install_signal_handlers
+    from kagami.runtime.shutdown import install_signal_handlers
     install_signal_handlers(done)
     sub = node.session.declare_subscriber(full, on_sample)
     try:

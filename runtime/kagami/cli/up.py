@@ -18,8 +18,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from ..runtime.config import LOCAL_BASE_PORT, LOCAL_SERVICES, local_endpoint, local_mesh
-from ..runtime.service import EXIT_NOT_IMPLEMENTED, EXIT_USAGE
+from kagami.runtime.config import LOCAL_BASE_PORT, LOCAL_SERVICES, local_endpoint, local_mesh
+from kagami.runtime.service import EXIT_NOT_IMPLEMENTED, EXIT_USAGE
 
 BACKOFF_MAX_S = 30.0
 STABLE_S = 30.0
