@@ -88,7 +88,7 @@ def _vertices(geo: coal.CollisionGeometry) -> np.ndarray | None:
     if isinstance(geo, coal.BVHModelBase):
         return np.array([geo.vertices(i) for i in range(geo.num_vertices)], dtype=float)
     if isinstance(geo, coal.ConvexBase):
-        return np.array([geo.points(i) for i in range(geo.num_points)], dtype=float)
+        return np.asarray(geo.points(), dtype=float).reshape(-1, 3)
     return None
 
 

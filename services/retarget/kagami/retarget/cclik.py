@@ -1,0 +1,312 @@
+"""Constrained closed-loop inverse kinematics, one step per task frame (paper Sections IV-V).
+
+    q̇_c = J* (v_d + K_p e),   J* = W⁻¹ Jᵀ (J W⁻¹ Jᵀ + λ² I)⁻¹                  (Eqs. 5-6)
+    W   = a W_JL + (1 - a) W_COL,   a = 1 / (N_c + 1)                          (Eqs. 17-18)
+
+W_JL follows Eqs. 7-8 with the previous step's gradient; W_COL averages Eq. 11 over the N_c pairs
+the broad phase found within the activation distance (Eqs. 9-16); pairs farther away have
+∇f ≈ 0, i.e. W_COL_j = I, and are not "checked". Speech (Section V): nudges give
+p_d = p_r + Δp; when a descriptor is selected, every other descriptor holds the position it had
+when the selection began, and the weights of joints outside the selected descriptor's chain are
+multiplied by ``selection_hold_weight`` (the selection matrix s premultiplying W).
+
+Safety beyond the paper, in this order, each counted when it acts:
+1. NaN/Inf guard: a non-finite q̇ holds the last good posture.
+2. Velocity limit: q̇ is scaled uniformly so no joint exceeds its limit (direction preserved).
+3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits.
+4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
+   end below the safety margin (or closer than it already is, when it starts inside it), the step is
+   corrected along that pair's distance gradient, then shrunk by halves down to zero if needed.
+   Pairs beyond the activation distance are skipped only when a bound on how far any point can move
+   in this step (Σ|Δq_i|·R_i, R_i = reach of joint i) proves they cannot get below the margin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from . import jacobian as jac
+from . import weights as wt
+from .collision import EMPTY, NearPairs, PairDistance, SelfCollision
+from .model import RobotModel
+from .profile import Gains
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """A descriptor's reference p_r, ṗ_r in the robot base frame (after scaling)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class StepResult:
+    """Outcome of one CCLIK step. Vectors over the reduced model's q unless noted."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    weights: np.ndarray
+    """Diagonal of W over the IK joints."""
+    n_checked_pairs: int
+    nearest: PairDistance | None
+    nearest_names: tuple[str, str] | None
+    clamped: int
+    velocity_scaled: bool
+    guard_acted: bool
+    held: bool
+    errors: dict[str, float] = field(default_factory=dict)
+    """Position error |p_d - p| (m) per tracked descriptor, before the step."""
+
+
+@dataclass
+class Counters:
+    steps: int = 0
+    limit_clamps: int = 0
+    velocity_scaled: int = 0
+    collision_guard_acts: int = 0
+    nonfinite_holds: int = 0
+
+
+class CCLIK:
+    """CCLIK solver state for one robot (not thread-safe: one caller at a time)."""
+
+    def __init__(self, robot: RobotModel, gains: Gains | None = None) -> None:
+        self.robot = robot
+        self.profile = robot.profile
+        self.gains = gains or self.profile.gains
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.check_data = self.model.createData()
+        self.ik = robot.indices(self.profile.ik_joints)
+        self.head = robot.indices(self.profile.head_joints.joints)
+        self.moving = np.concatenate([self.ik, self.head])
+        margin = self.profile.position_margin
+        self.lo_ik, self.hi_ik = robot.lower[self.ik], robot.upper[self.ik]
+        self.lo_clamp = robot.lower + margin
+        self.hi_clamp = robot.upper - margin
+        self.vmax_ik = np.array([self.profile.velocity_limits[j] for j in self.profile.ik_joints])
+        self.collision = SelfCollision(robot, self.ik)
+        self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation)
+                      for d in self.profile.descriptors]
+        self.chain = {t.name: self._chain_mask(t.frame_id) for t in self.tasks}
+        self.counters = Counters()
+        self.reset()
+
+    # ------------------------------------------------------------ setup helpers
+    def _chain_mask(self, frame_id: int) -> np.ndarray:
+        """IK columns that move ``frame_id`` (its parent joint's support)."""
+        joint = self.model.frames[frame_id].parentJoint
+        support = self.collision.support[joint]
+        return support[self.ik]
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Start (again) from q (default: the profile's reference posture)."""
+        self.q = np.array(self.robot.q_reference if q is None else q, dtype=float)
+        self.qd = np.zeros(self.model.nv)
+        self.prev_grad_h = wt.joint_limit_gradient(self.q[self.ik], self.lo_ik, self.hi_ik)
+        self.prev_grad_f: dict[int, np.ndarray] = {}
+        self.lower_bound = np.full(self.collision.n_pairs, -np.inf)
+        self.exact_at_q: NearPairs = EMPTY
+        self.selected: str | None = None
+        self.latched: dict[str, np.ndarray] = {}
+        jac.forward(self.model, self.data, self.q)
+        self.reference_rotation = {t.name: jac.frame_rotation(self.data, t.frame_id) for t in self.tasks}
+
+    def positions(self, q: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Robot descriptor positions at q (default: current)."""
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.q if q is None else q)
+        return {t.name: data.oMf[t.frame_id].translation.copy() for t in self.tasks}
+
+    # ------------------------------------------------------------ weights
+    def _collision_weights(self, near: NearPairs) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pair W_COL_j diagonals (Eqs. 9-15, switch of Eq. 11), k x n; and the ∂d/∂q rows."""
+        g = self.gains
+        dd = self.collision.gradients(self.data, near)
+        grad_f = wt.collision_potential_derivative(near.distance, g.rho, g.alpha, g.beta)[:, None] * dd
+        prev = np.array([self.prev_grad_f.get(int(k), np.zeros(len(self.ik))) for k in near.pairs]).reshape(grad_f.shape)
+        self.prev_grad_f = {int(k): row for k, row in zip(near.pairs, grad_f)}
+        return wt.switched_weights(grad_f, prev), dd
+
+    # ------------------------------------------------------------ the step
+    def step(self, targets: Mapping[str, Target], dt: float, *, nudges: Mapping[str, np.ndarray] | None = None,
+             selected: str | None = None, head: Mapping[str, float] | None = None) -> StepResult:
+        """One CCLIK step toward ``targets`` (descriptor name -> robot-frame target) over ``dt`` s.
+
+        ``nudges``: Δp per descriptor (robot frame). ``selected``: speech-selected descriptor.
+        ``head``: desired head joint values (already limited by :mod:`head`), moved in this step.
+        """
+        g, model, data = self.gains, self.model, self.data
+        self.counters.steps += 1
+        nudges = nudges or {}
+        jac.forward(model, data, self.q)
+        q_ik = self.q[self.ik]
+
+        # Section V: selection latches the other descriptors where they are.
+        if selected not in targets:
+            selected = None
+        if selected != self.selected:
+            self.latched = ({t.name: jac.frame_position(data, t.frame_id) for t in self.tasks}
+                            if selected is not None else {})
+            self.selected = selected
+
+        # Eqs. 1-5: stacked Jacobian, desired velocity, error.
+        tasks = [t for t in self.tasks if t.name in targets]
+        J = jac.task_jacobian(model, data, tasks, self.ik)
+        rhs, errors = [], {}
+        for t in tasks:
+            if t.orientation:
+                e_w = jac.orientation_error(self.reference_rotation[t.name], jac.frame_rotation(data, t.frame_id))
+                rhs.append(g.kp_orientation * e_w)
+            if t.position:
+                if selected is not None and t.name != selected:
+                    p_d, v_d = self.latched[t.name], np.zeros(3)
+                else:
+                    tgt = targets[t.name]
+                    p_d = tgt.position + nudges.get(t.name, 0.0)
+                    v_d = tgt.velocity
+                e = p_d - jac.frame_position(data, t.frame_id)
+                errors[t.name] = float(np.linalg.norm(e))
+                rhs.append(v_d + g.kp * e)
+        b = np.concatenate(rhs) if rhs else np.zeros(0)
+
+        # Eqs. 7-8 and 9-18: weights.
+        grad_h = wt.joint_limit_gradient(q_ik, self.lo_ik, self.hi_ik)
+        w_jl = wt.switched_weights(grad_h, self.prev_grad_h)
+        self.prev_grad_h = grad_h
+        act = self.profile.collision.activation_distance
+        near = self._near(act) if self.profile.collision.enabled else EMPTY
+        w_col, dd = self._collision_weights(near)
+        w = wt.composite_weights(w_jl, list(w_col))
+        if selected is not None:
+            w = np.where(self.chain[selected], w, w * g.selection_hold_weight)
+
+        # Eq. 6: weighted damped pseudo-inverse.
+        if len(b):
+            winv_jt = (J / w).T
+            qd_ik = winv_jt @ np.linalg.solve(J @ winv_jt + g.damping**2 * np.eye(len(b)), b)
+        else:
+            qd_ik = np.zeros(len(self.ik))
+
+        held = not np.all(np.isfinite(qd_ik))
+        if held:
+            self.counters.nonfinite_holds += 1
+            qd_ik = np.zeros(len(self.ik))
+        over = np.max(np.abs(qd_ik) / self.vmax_ik) if len(qd_ik) else 0.0
+        velocity_scaled = bool(over > 1.0)
+        if velocity_scaled:
+            qd_ik = qd_ik / over
+            self.counters.velocity_scaled += 1
+
+        q_new = self.q.copy()
+        q_new[self.ik] += qd_ik * dt
+        if head:
+            for name, value in head.items():
+                q_new[self.robot.idx_q(name)] = value
+        unclamped = q_new.copy()
+        q_new = np.clip(q_new, self.lo_clamp, self.hi_clamp)
+        clamped = int(np.count_nonzero(q_new != unclamped))
+        self.counters.limit_clamps += clamped
+
+        guard_acted = False
+        if self.profile.collision.enabled and self.collision.n_pairs:
+            q_new, guard_acted = self._guard(q_new, near, dd)
+            if guard_acted:
+                self.counters.collision_guard_acts += 1
+
+        qd = (q_new - self.q) / dt
+        qdd = (qd - self.qd) / dt
+        self.q, self.qd = q_new, qd
+        nearest = near.nearest()
+        return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, n_checked_pairs=len(near), nearest=nearest,
+                          nearest_names=self.collision.pair_names(nearest.pair) if nearest else None,
+                          clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,
+                          errors=errors)
+
+    # ------------------------------------------------------------ distances and the final guard
+    def _near(self, within: float) -> NearPairs:
+        """Pairs closer than ``within`` at the current q (self.data after FK), reusing exact
+        distances the guard already computed at this q."""
+        cand = np.flatnonzero(self.lower_bound < within)
+        known = self.exact_at_q
+        if len(known):
+            fresh = np.setdiff1d(cand, known.pairs, assume_unique=True)
+        else:
+            fresh = cand
+        new = self.collision.distances(self.data, fresh)
+        self.lower_bound[new.pairs] = new.distance
+        merged = _concat(known, new)
+        keep = np.flatnonzero(merged.distance < within)
+        return _take(merged, keep)
+
+    def _check(self, q: np.ndarray, floor: dict[int, float]) -> tuple[NearPairs, NearPairs, np.ndarray]:
+        """Exact distances at q of every pair the motion bound cannot rule out; and the violators."""
+        margin = self.profile.collision.safety_margin
+        act = self.profile.collision.activation_distance
+        lb = self.lower_bound - self.collision.motion_bound(q - self.q)
+        pin.forwardKinematics(self.model, self.check_data, q)
+        found = self.collision.distances(self.check_data, np.flatnonzero(lb < act))
+        bad = np.flatnonzero(found.distance < np.array([floor.get(int(k), margin) for k in found.pairs]) - 1e-9)
+        return found, _take(found, bad), lb
+
+    def _commit(self, found: NearPairs, lb: np.ndarray) -> None:
+        lb[found.pairs] = found.distance
+        self.lower_bound = lb
+        self.exact_at_q = found
+
+    def _guard(self, q_new: np.ndarray, near: NearPairs, dd: np.ndarray) -> tuple[np.ndarray, bool]:
+        margin = self.profile.collision.safety_margin
+        floor = near.floor(margin)
+        found, bad, lb = self._check(q_new, floor)
+        if not len(bad):
+            self._commit(found, lb)
+            return q_new, False
+        # 1. correct along each violating pair's distance gradient (Eq. 10 at the current q)
+        row = {int(k): i for i, k in enumerate(near.pairs)}
+        step = q_new - self.q
+        corrected = step.copy()
+        for k, d in zip(bad.pairs, bad.distance):
+            i = row.get(int(k))
+            if i is None:
+                continue
+            gd = dd[i]
+            norm2 = float(gd @ gd)
+            if norm2 > 1e-12:
+                corrected[self.ik] += gd * (floor[int(k)] + 1e-4 - d) / norm2
+        candidate = np.clip(self.q + corrected, self.lo_clamp, self.hi_clamp)
+        found, bad, lb = self._check(candidate, floor)
+        if not len(bad):
+            self._commit(found, lb)
+            return candidate, True
+        # 2. shrink the step by halves; zero (hold) always satisfies the guard
+        scale = 0.5
+        for _ in range(6):
+            candidate = self.q + scale * step
+            found, bad, lb = self._check(candidate, floor)
+            if not len(bad):
+                self._commit(found, lb)
+                return candidate, True
+            scale *= 0.5
+        self.exact_at_q = EMPTY
+        return self.q.copy(), True
+
+
+def _take(near: NearPairs, idx: np.ndarray) -> NearPairs:
+    if len(idx) == len(near):
+        return near
+    return NearPairs(near.pairs[idx], near.distance[idx], near.p_a[idx], near.p_b[idx], near.normal[idx])
+
+
+def _concat(a: NearPairs, b: NearPairs) -> NearPairs:
+    if not len(a):
+        return b
+    if not len(b):
+        return a
+    return NearPairs(np.concatenate([a.pairs, b.pairs]), np.concatenate([a.distance, b.distance]),
+                     np.vstack([a.p_a, b.p_a]), np.vstack([a.p_b, b.p_b]), np.vstack([a.normal, b.normal]))

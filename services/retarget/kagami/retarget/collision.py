@@ -1,0 +1,196 @@
+"""Self-collision distances and their gradients (paper Eqs. 9-16), with coal on convex geometry.
+
+Broad phase (temporal): every pair keeps a lower bound of its distance; after an exact check it is
+the distance, and each step lowers it by a bound on how far the step can move the pair's bodies
+relative to each other (Σ|Δq_i|·R_i over the joints moving exactly one of the two, R_i the reach of
+joint i). Only pairs whose bound is under the activation distance go to coal (GJK on convex hulls
+or capsules, through Pinocchio's ``computeDistance``). For those,
+Eq. 10 gives the distance gradient from the nearest points and the point Jacobians:
+
+    ∂d/∂q = (1/d) [J_a^T (p_a - p_b) + J_b^T (p_b - p_a)]^T = n^T (J_b(p_b) - J_a(p_a)),
+
+with n = (p_b - p_a)/d (coal's normal, which stays valid when hulls interpenetrate, d < 0).
+Point Jacobians come from the world-frame joint Jacobians: for a point p on joint k's body,
+n^T J_p = n^T J_lin,k + (p × n)^T J_ang,k, columns restricted to joint k's support.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .model import RobotModel
+
+
+@dataclass(frozen=True, eq=False)
+class PairDistance:
+    """One checked pair: index into the model's pairs, signed distance, nearest points, normal a->b."""
+
+    pair: int
+    distance: float
+    p_a: np.ndarray
+    p_b: np.ndarray
+    normal: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class NearPairs:
+    """The checked pairs of one step as arrays (k pairs): indices, distances, points, normals."""
+
+    pairs: np.ndarray
+    distance: np.ndarray
+    p_a: np.ndarray
+    p_b: np.ndarray
+    normal: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def item(self, i: int) -> PairDistance:
+        return PairDistance(int(self.pairs[i]), float(self.distance[i]), self.p_a[i], self.p_b[i], self.normal[i])
+
+    def nearest(self) -> PairDistance | None:
+        return self.item(int(np.argmin(self.distance))) if len(self) else None
+
+    def floor(self, margin: float) -> dict[int, float]:
+        """pair -> min(margin, distance): what the guard must not go below."""
+        return {int(k): min(margin, float(d)) for k, d in zip(self.pairs, self.distance)}
+
+
+EMPTY = NearPairs(np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+def _geometry_points(obj: pin.GeometryObject) -> np.ndarray:
+    geo = obj.geometry
+    if isinstance(geo, coal.ConvexBase):
+        return np.asarray(geo.points(), dtype=float).reshape(-1, 3)
+    if isinstance(geo, coal.Capsule):
+        r, h = geo.radius, geo.halfLength
+        return np.array([[0, 0, -h - r], [0, 0, h + r], [r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0]], dtype=float)
+    geo.computeLocalAABB()
+    box = geo.aabb_local
+    lo, hi = np.asarray(box.min_), np.asarray(box.max_)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def bounding_sphere(obj: pin.GeometryObject) -> tuple[np.ndarray, float]:
+    """Centre (in the parent joint's frame) and radius of a sphere containing the geometry."""
+    pts = _geometry_points(obj)
+    if isinstance(obj.geometry, coal.Capsule):
+        centre_g, radius = np.zeros(3), obj.geometry.radius + obj.geometry.halfLength
+    else:
+        centre_g = 0.5 * (pts.max(axis=0) + pts.min(axis=0))
+        radius = float(np.linalg.norm(pts - centre_g, axis=1).max())
+    return np.asarray(obj.placement.act(centre_g), dtype=float), radius
+
+
+class SelfCollision:
+    """Distances and Eq. 10 gradients of a robot model's self-collision pairs (not thread-safe)."""
+
+    def __init__(self, robot: RobotModel, columns: np.ndarray) -> None:
+        """``columns``: the v indices (IK joints) gradients are returned for."""
+        self.robot = robot
+        self.model = robot.model
+        self.geom = robot.collision_model
+        self.gdata = self.geom.createData()
+        for i in range(len(self.geom.collisionPairs)):
+            req = self.gdata.distanceRequests[i]
+            req.enable_signed_distance = True
+        self.columns = np.asarray(columns, dtype=int)
+        objs = self.geom.geometryObjects
+        spheres = [bounding_sphere(o) for o in objs]
+        self.centres = np.array([c for c, _ in spheres])
+        self.radii = np.array([r for _, r in spheres])
+        self.joint_of = np.array([o.parentJoint for o in objs], dtype=int)
+        self.pair_a = np.array([p.first for p in self.geom.collisionPairs], dtype=int)
+        self.pair_b = np.array([p.second for p in self.geom.collisionPairs], dtype=int)
+        nv = self.model.nv
+        self.support = np.zeros((self.model.njoints, nv), dtype=bool)
+        for j in range(1, self.model.njoints):
+            for k in self.model.supports[j].tolist()[1:]:
+                jm = self.model.joints[k]
+                self.support[j, jm.idx_v:jm.idx_v + jm.nv] = True
+        self.support_cols = self.support[:, self.columns]
+        self.names = [(p.link_a, p.link_b) for p in robot.pairs]
+        self.reach = self._joint_reach()
+        sa, sb = self.support[self.joint_of[self.pair_a]], self.support[self.joint_of[self.pair_b]]
+        self.motion = (sa ^ sb) * self.reach[None, :]
+
+    def _joint_reach(self) -> np.ndarray:
+        """R_i per v index: an upper bound on the distance from joint i's axis to any geometry point
+        it moves (joint offsets along the chain + the bounding sphere), whatever the posture."""
+        m = self.model
+        reach = np.zeros(m.nv)
+        for g, j in enumerate(self.joint_of):
+            k, length = int(j), float(np.linalg.norm(self.centres[g]) + self.radii[g])
+            while k > 0:
+                jm = m.joints[k]
+                sl = slice(jm.idx_v, jm.idx_v + jm.nv)
+                reach[sl] = np.maximum(reach[sl], length)
+                length += float(np.linalg.norm(m.jointPlacements[k].translation))
+                k = int(m.parents[k])
+        return reach
+
+    def motion_bound(self, dq: np.ndarray) -> np.ndarray:
+        """Per pair, a bound on how much its distance can change when q moves by dq (straight line):
+        Σ |dq_i| R_i over the joints that move exactly one of its two bodies."""
+        return self.motion @ np.abs(dq)
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pair_a)
+
+    def distances(self, data: pin.Data, candidates: np.ndarray, within: float = np.inf) -> NearPairs:
+        """Exact (coal) distances of the ``candidates`` pairs that are < ``within`` (data: after FK)."""
+        if self.n_pairs == 0 or len(candidates) == 0:
+            return EMPTY
+        pin.updateGeometryPlacements(self.model, data, self.geom, self.gdata)
+        ks, ds, pa, pb, nn = [], [], [], [], []
+        for k in candidates.tolist():
+            res = pin.computeDistance(self.geom, self.gdata, k)
+            d = res.min_distance
+            if d < within:
+                ks.append(k)
+                ds.append(d)
+                pa.append(res.getNearestPoint1())
+                pb.append(res.getNearestPoint2())
+                nn.append(res.normal)
+        if not ks:
+            return EMPTY
+        return NearPairs(np.array(ks, dtype=int), np.array(ds), np.array(pa), np.array(pb), np.array(nn))
+
+    def gradients(self, data: pin.Data, near: NearPairs) -> np.ndarray:
+        """∂d/∂q (Eq. 10) of every near pair, k x len(columns); needs ``computeJointJacobians`` first."""
+        if not len(near):
+            return np.zeros((0, len(self.columns)))
+        jac = data.J[:, self.columns]
+        n = near.normal
+        ja = self.joint_of[self.pair_a[near.pairs]]
+        jb = self.joint_of[self.pair_b[near.pairs]]
+        lin = n @ jac[:3]
+        row_b = (lin + _cross(near.p_b, n) @ jac[3:]) * self.support_cols[jb]
+        row_a = (lin + _cross(near.p_a, n) @ jac[3:]) * self.support_cols[ja]
+        return row_b - row_a
+
+    def pair_names(self, k: int) -> tuple[str, str]:
+        return self.names[k]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of k x 3 arrays (np.cross is slow for small arrays)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def all_distances(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Exact signed distance of every pair at q (slow: for tests and offline metrics)."""
+    data, gdata = robot.model.createData(), robot.collision_model.createData()
+    for req in gdata.distanceRequests:
+        req.enable_signed_distance = True
+    pin.updateGeometryPlacements(robot.model, data, robot.collision_model, gdata, q)
+    pin.computeDistances(robot.collision_model, gdata)
+    return np.array([r.min_distance for r in gdata.distanceResults])
