@@ -1,14 +1,104 @@
-"""Kagami sync service: wiring to Zenoh (not implemented yet, see issue 7)."""
+"""Kagami sync service: aligns the multirate motion streams into task frames (paper Section II-A).
+
+Subscribes ``human/keypoints`` (BodyKeypoints, ~14 Hz), ``human/head`` (HeadPose, ~20 Hz) and
+``speech/command`` (SpeechCommand: nudges; stop / e-stop / reset clear them) and publishes a
+TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``.
+The frame's ``header.origin`` is the trace of the newest keypoints it used.
+"""
 
 from __future__ import annotations
 
 import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Literal
 
-from kagami.runtime.service import not_implemented
+from kagami.protocol import BodyKeypoints, HeadPose, SpeechCommand, TaskFrame
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node
+from kagami.runtime.service import run_service
+
+from .core import Synchronizer, SyncSettings
+
+
+@dataclass(frozen=True)
+class SyncConfig:
+    rate_hz: float = opt(200.0, "task frame publication rate (Hz)")
+    delay_s: float = opt(0.1, "target time = now - delay: how far in the past frames are built (s)")
+    max_extrapolation_s: float = opt(0.1, "longest extrapolation past the newest sample before holding (s)")
+    body_timeout_s: float = opt(0.5, "keypoints older than this mark the body part invalid (s)")
+    head_timeout_s: float = opt(0.5, "head poses older than this mark the head part invalid (s)")
+    buffer_size: int = opt(32, "samples kept per stream")
+    clock: Literal["auto", "source", "receive", "offset"] = opt(
+        "auto", "how source stamps map to this host's clock: auto (same host: stamps, else measured offset), "
+                "source, receive or offset")
+    clock_tolerance_s: float = opt(0.005, "same-host detection and future-stamp tolerance (s)")
+    nudge_ramp_s: float = opt(0.3, "a nudge's offset change is ramped over this time (s, 0: step)")
+    max_nudge_offset_m: float = opt(0.3, "longest accumulated nudge offset per descriptor (m)")
+    nudge_descriptors: tuple[str, ...] = opt(("left_wrist", "right_wrist"), "descriptors speech may nudge")
+
+
+def settings(cfg: SyncConfig) -> SyncSettings:
+    """Service options -> core settings (validated)."""
+    for name in ("rate_hz", "body_timeout_s", "head_timeout_s", "max_nudge_offset_m"):
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    for name in ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s"):
+        if getattr(cfg, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {getattr(cfg, name)}")
+    ns = lambda s: int(round(s * 1e9))  # noqa: E731
+    return SyncSettings(delay_ns=ns(cfg.delay_s), max_extrapolation_ns=ns(cfg.max_extrapolation_s),
+                        body_timeout_ns=ns(cfg.body_timeout_s), head_timeout_ns=ns(cfg.head_timeout_s),
+                        capacity=cfg.buffer_size, clock=cfg.clock, clock_tolerance_ns=ns(cfg.clock_tolerance_s),
+                        nudge_ramp_ns=ns(cfg.nudge_ramp_s), max_offset_m=cfg.max_nudge_offset_m,
+                        nudge_descriptors=cfg.nudge_descriptors)
+
+
+class Sync:
+    """Wires the synchronizer to the bus: subscribers feed it, the rate loop publishes frames."""
+
+    def __init__(self, node: Node, cfg: SyncConfig) -> None:
+        self.core = Synchronizer(settings(cfg))
+        self.lock = threading.Lock()
+        self.node = node
+        self.frames = node.publisher("sync/frame", TaskFrame)
+        node.subscribe("human/keypoints", BodyKeypoints, self.on_keypoints)
+        node.subscribe("human/head", HeadPose, self.on_head)
+        node.subscribe("speech/command", SpeechCommand, self.on_speech)
+        node.rate_loop(cfg.rate_hz, self.tick, name="frames")
+        node.add_counters(self.counters)
+
+    def on_keypoints(self, msg: BodyKeypoints) -> None:
+        recv_mono, recv_wall = time.monotonic_ns(), time.time_ns()
+        with self.lock:
+            self.core.on_keypoints(msg, recv_mono, recv_wall)
+
+    def on_head(self, msg: HeadPose) -> None:
+        recv_mono, recv_wall = time.monotonic_ns(), time.time_ns()
+        with self.lock:
+            self.core.on_head(msg, recv_mono, recv_wall)
+
+    def on_speech(self, msg: SpeechCommand) -> None:
+        with self.lock:
+            self.core.on_speech(msg, time.monotonic_ns())
+
+    def tick(self, now_ns: int) -> None:
+        with self.lock:
+            built = self.core.build(now_ns)
+        self.frames.put(built.message(self.frames.header(built.origin)))
+
+    def counters(self) -> dict[str, int]:
+        with self.lock:
+            return self.core.counters()
+
+
+def setup(node: Node, cfg: SyncConfig) -> Sync:
+    return Sync(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("sync", "issue 7")
+    return run_service("sync", SyncConfig, setup, argv, description=__doc__)
 
 
 if __name__ == "__main__":

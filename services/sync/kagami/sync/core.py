@@ -1,0 +1,164 @@
+"""The synchronizer (paper Section II-A): multirate motion streams in, one task frame per tick.
+
+Buffers BodyKeypoints (~14 Hz), HeadPose (~20 Hz) and speech nudges (asynchronous), each mapped
+to the local clock, and builds a TaskFrame for the target time ``now - delay`` (slightly in the
+past, so targets are interpolated rather than extrapolated), with desired velocities v_d from
+the interpolant, validity flags per stream, accumulated nudges and the speech selection.
+No Zenoh here: the service feeds messages and receive times in and publishes what comes out.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kagami.protocol import (BodyKeypoints, DescriptorTarget, EStopSpec, Header, HeadPose, NudgeOffset, NudgeSpec,
+                             ResetSpec, SpeechCommand, StopSpec, TaskFrame, Trace)
+
+from .clock import ClockMode
+from .interpolate import Interpolated
+from .nudges import NudgeAccumulator
+from .stream import Stream, StreamSettings
+
+MAX_DESCRIPTORS = 64
+"""TaskFrame carries at most this many descriptors."""
+
+
+@dataclass(frozen=True)
+class SyncSettings:
+    """Everything the synchronizer needs, in nanoseconds and metres."""
+
+    delay_ns: int = 100_000_000
+    max_extrapolation_ns: int = 100_000_000
+    body_timeout_ns: int = 500_000_000
+    head_timeout_ns: int = 500_000_000
+    capacity: int = 32
+    clock: ClockMode = "auto"
+    clock_tolerance_ns: int = 5_000_000
+    nudge_ramp_ns: int = 300_000_000
+    max_offset_m: float = 0.3
+    nudge_descriptors: tuple[str, ...] = ("left_wrist", "right_wrist")
+
+
+@dataclass(frozen=True)
+class BuiltFrame:
+    """A task frame without its header, and the trace of the newest input it used."""
+
+    target_ns: int
+    origin: Trace | None
+    body: Interpolated | None
+    head: Interpolated | None
+    nudges: list[tuple[str, np.ndarray]] = field(default_factory=list)
+    selected: str | None = None
+    frame: str = "human"
+
+    @property
+    def extrapolated(self) -> bool:
+        return bool((self.body and self.body.extrapolated) or (self.head and self.head.extrapolated))
+
+    def message(self, header: Header) -> TaskFrame:
+        """The TaskFrame (rows that are not finite, i.e. missing at the bracket, are omitted)."""
+        descriptors = []
+        if self.body is not None:
+            b = self.body
+            for i, name in enumerate(b.names[:MAX_DESCRIPTORS]):
+                p, v = b.values[i], b.rates[i]
+                if np.isfinite(p).all() and np.isfinite(v).all():
+                    c = float(np.clip(b.weights[i], 0.0, 1.0)) if np.isfinite(b.weights[i]) else 0.0
+                    descriptors.append(DescriptorTarget(name=name, position=p.tolist(), velocity=v.tolist(), confidence=c))
+        pan = tilt = pan_rate = tilt_rate = 0.0
+        if self.head is not None:
+            pan, tilt = (float(x) for x in self.head.values[0])
+            pan_rate, tilt_rate = (float(x) for x in self.head.rates[0])
+        return TaskFrame(header=header, target_ns=self.target_ns, body_valid=self.body is not None,
+                         head_valid=self.head is not None, descriptors=descriptors, head_pan=pan, head_tilt=tilt,
+                         head_pan_rate=pan_rate, head_tilt_rate=tilt_rate,
+                         nudges=[NudgeOffset(descriptor=d, offset=o.tolist()) for d, o in self.nudges],
+                         selected=self.selected, extrapolated=self.extrapolated, frame=self.frame)
+
+
+class Synchronizer:
+    """Streams + nudges -> frames. Not thread-safe: the service serializes calls."""
+
+    def __init__(self, s: SyncSettings) -> None:
+        if s.delay_ns < 0 or s.max_extrapolation_ns < 0:
+            raise ValueError("delay and extrapolation limit must not be negative")
+        self.settings = s
+        self.body = Stream(StreamSettings("body", s.body_timeout_ns, s.max_extrapolation_ns, s.capacity, s.clock,
+                                          s.clock_tolerance_ns))
+        self.head = Stream(StreamSettings("head", s.head_timeout_ns, s.max_extrapolation_ns, s.capacity, s.clock,
+                                          s.clock_tolerance_ns))
+        self.nudges = NudgeAccumulator(s.nudge_ramp_ns, s.max_offset_m)
+        self._speech_seen: deque[tuple[str, int]] = deque(maxlen=128)
+        self._frame_name = "human"
+        self.counts: Counter[str] = Counter()
+
+    def on_keypoints(self, msg: BodyKeypoints, recv_mono_ns: int, recv_wall_ns: int) -> str:
+        h = msg.header
+        names = tuple(msg.names)
+        if len(names) > MAX_DESCRIPTORS:
+            self.counts["descriptors_truncated"] += 1
+        verdict = self.body.offer(h.source, h.seq, h.stamp_ns, h.wall_ns, recv_mono_ns, recv_wall_ns, names,
+                                  np.asarray(msg.points, float).reshape(len(names), 3),
+                                  np.asarray(msg.confidence, float), tag=h.trace())
+        if verdict in ("first", "new", "restart"):
+            self._frame_name = msg.frame
+        return verdict
+
+    def on_head(self, msg: HeadPose, recv_mono_ns: int, recv_wall_ns: int) -> str:
+        h = msg.header
+        verdict = self.head.offer(h.source, h.seq, h.stamp_ns, h.wall_ns, recv_mono_ns, recv_wall_ns, ("head",),
+                                  np.array([[msg.pan, msg.tilt]]), np.ones(1), tag=h.trace())
+        if not msg.tracked and verdict in ("first", "new", "restart"):
+            self.head.invalidate()  # the face is lost: its angles must not drive motion
+            return "untracked"
+        return verdict
+
+    def on_speech(self, msg: SpeechCommand, recv_mono_ns: int) -> str:
+        """Apply a nudge, or clear nudges on stop / e-stop / reset. Returns what was done."""
+        ident = (msg.header.source, msg.header.seq)
+        if ident in self._speech_seen:  # a duplicated nudge must not move twice
+            self.counts["speech_duplicate"] += 1
+            return "duplicate"
+        self._speech_seen.append(ident)
+        cmd = msg.command
+        if isinstance(cmd, NudgeSpec):
+            if cmd.descriptor not in self.settings.nudge_descriptors:
+                self.counts["nudge_unknown_descriptor"] += 1
+                return "unknown_descriptor"
+            self.nudges.add(cmd.descriptor, np.asarray(cmd.displacement, float), recv_mono_ns)
+            self.counts["nudges_applied"] += 1
+            return "nudge"
+        if isinstance(cmd, (StopSpec, EStopSpec, ResetSpec)):
+            self.nudges.clear(recv_mono_ns)
+            self.counts["nudges_cleared"] += 1
+            return "cleared"
+        return "ignored"
+
+    def clear_nudges(self, now_ns: int) -> None:
+        """Stop / e-stop / reset from any source (e.g. the console's servo command)."""
+        self.nudges.clear(now_ns)
+        self.counts["nudges_cleared"] += 1
+
+    def build(self, now_ns: int) -> BuiltFrame:
+        """The frame for target time ``now - delay``."""
+        target = max(now_ns - self.settings.delay_ns, 0)
+        body = self.body.at(target, now_ns)
+        head = self.head.at(target, now_ns)
+        origin = body.newest.tag if body is not None else head.newest.tag if head is not None else None
+        frame = BuiltFrame(target_ns=target, origin=origin, body=body, head=head, nudges=self.nudges.offsets(now_ns),
+                           selected=self.nudges.selected, frame=self._frame_name)
+        self.counts["frames"] += 1
+        self.counts["frames_body_invalid"] += body is None
+        self.counts["frames_head_invalid"] += head is None
+        self.counts["frames_extrapolated"] += frame.extrapolated
+        return frame
+
+    def counters(self) -> dict[str, int]:
+        out = dict(self.counts)
+        out.update(self.body.counters())
+        out.update(self.head.counters())
+        out["nudges_clamped"] = self.nudges.clamped
+        return out
