@@ -280,5 +280,5 @@ def test_fit_recovers_unit_parameters_from_simulated_joints():
     np.testing.assert_allclose(fit.kp, p.kp, rtol=0.02)
     np.testing.assert_allclose(fit.kd, p.kd, rtol=0.05)
     np.testing.assert_allclose(fit.kf, p.kf, rtol=0.05)
-    assert fit.default_strategy() == "velocity"
+    assert fit.takes_velocity() and fit.default_strategy() == "position"
     assert fit.tau_max[2] == pytest.approx(78.0, rel=0.01)  # joint c saturates (kp * 0.1 rad > 78 N·m)

@@ -49,7 +49,7 @@ class CoreConfig:
     contact_threshold: float = 6.0
     contact_release: float = 3.0
     contact_ticks: int = 2
-    lead_s: float = 0.0025
+    lead_s: float = 0.0075
     strategy: Strategy | None = None
     auto_start: bool = True
     friction_model: bool = True
@@ -251,8 +251,7 @@ class ServoCore:
             trace = s.trace
         tau, nsat = saturate_torque(self.limits, tau)
         self.stats["torque_saturated"] += int(nsat > 0)
-        age = max(0.0, (now_ns - s.recv_ns) / 1e9)
-        pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, age_s=age, lead_s=self.cfg.lead_s)
+        pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, lead_s=self.cfg.lead_s)
         if not all_finite(pos, vel, tau):
             self.stats["nonfinite_holds"] += 1
             before = self.mode
@@ -275,6 +274,9 @@ class ServoCore:
         else:
             self._blend = None
             self._hold = None
+
+    def tick_count(self) -> int:
+        return self.stats["ticks"]
 
     def counters(self) -> dict[str, int]:
         c = self.fifo.counters

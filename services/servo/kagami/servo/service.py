@@ -1,14 +1,150 @@
-"""Kagami servo service: wiring to Zenoh (not implemented yet, see issue 5)."""
+"""Kagami servo service: 200 Hz computed torque, floating mode and torque-to-position transformer
+(paper Sections VII-VIII).
+
+Subscribes to joint references (retarget), the robot state, hand commands (passed straight to the
+robot) and servo commands (stop / resume / estop / reset); publishes joint commands to the
+position-controlled robot at exactly the loop rate and ServoStatus at 10 Hz and on every mode
+change. The control logic is :mod:`kagami.servo.core`; see services/servo/README.md.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
 
-from kagami.runtime.service import not_implemented
+from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node
+from kagami.runtime.service import run_service
+
+from .core import CoreConfig, ServoCore
+from .robot import ServoRobot, default_params_path
+from .transformer import UnitParams
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    profile: str = opt("talos", "robot profile: a name (talos) or a path to a profile .toml")
+    unit_params: str = opt("", "identified position-control-unit parameters (JSON from `kagami servo identify`); "
+                               "default: services/servo/params/<profile>.json")
+    rate_hz: float = opt(200.0, "servo loop rate, Hz (robot/command is published once per tick)")
+    kp: float = opt(100.0, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
+    ref_timeout_s: float = opt(0.1, "a reference older than this halts the servo (smooth hold)")
+    state_timeout_s: float = opt(0.1, "a robot state older than this makes the servo hold position")
+    blend_s: float = opt(1.0, "duration of the smooth blend from the current posture on resume, s")
+    fifo_depth: int = opt(2, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency)")
+    fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
+    observer_gain: float = opt(40.0, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
+    contact_threshold: float = opt(6.0, "observer residual (max |r_i|, N m) that raises contact")
+    contact_release: float = opt(3.0, "residual below which the contact is considered gone (hysteresis)")
+    contact_ticks: int = opt(2, "consecutive samples above the threshold needed to raise contact")
+    lead_s: float = opt(0.0075, "position prediction horizon of the transformer, s (state-to-command delay "
+                                "plus half the hold interval)")
+    strategy: Literal["position", "velocity"] = opt(
+        "position", "transformer output: position (torque as a position offset τ/k_p, velocity command = measured "
+                    "velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)")
+    auto_start: bool = opt(True, "enter tracking on the first fresh references after start-up (later: resume)")
+    friction_model: bool = opt(True, "use the URDF's joint damping/friction in the observer and as feed-forward")
+    torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
+    status_hz: float = opt(10.0, "ServoStatus rate, Hz (also sent on every mode change)")
+
+
+class ServoService:
+    """Wiring of :class:`ServoCore` to the bus: handlers store inputs, the rate loop runs the tick."""
+
+    def __init__(self, node: Node, cfg: ServoConfig) -> None:
+        if not (cfg.rate_hz > 0 and cfg.status_hz > 0):
+            raise ValueError("rates must be positive")
+        self.node = node
+        self.cfg = cfg
+        self.robot = ServoRobot.load(cfg.profile)
+        path = Path(cfg.unit_params) if cfg.unit_params else default_params_path(self.robot.profile.name)
+        if not path.is_file():
+            raise ValueError(f"no unit parameter file {path}: run `kagami servo identify` with the robot (or sim) up")
+        unit = UnitParams.load(path)
+        core_cfg = CoreConfig(
+            rate_hz=cfg.rate_hz, kp=cfg.kp, ref_timeout_s=cfg.ref_timeout_s, state_timeout_s=cfg.state_timeout_s,
+            blend_s=cfg.blend_s, fifo_depth=cfg.fifo_depth, fifo_capacity=cfg.fifo_capacity,
+            observer_gain=cfg.observer_gain, contact_threshold=cfg.contact_threshold,
+            contact_release=cfg.contact_release, contact_ticks=cfg.contact_ticks, lead_s=cfg.lead_s,
+            strategy=cfg.strategy, auto_start=cfg.auto_start,
+            friction_model=cfg.friction_model)
+        self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
+                              core_cfg)
+        self.names = list(self.robot.names)
+        self.status_every = max(1, round(cfg.rate_hz / cfg.status_hz))
+        self.ticks = 0
+        self.command_pub = node.publisher("robot/command", JointCommand)
+        self.status_pub = node.publisher("servo/status", ServoStatus)
+        self.hands_pub = node.publisher("robot/hands", HandCommand)
+        node.subscribe("retarget/reference", JointReference, self._on_reference)
+        node.subscribe("robot/state", JointState, self._on_state)
+        node.subscribe("hands/command", HandCommand, self._on_hands)
+        node.subscribe("servo/command", ServoCommand, self._on_command)
+        node.add_counters(self.core.counters)
+        node.rate_loop(cfg.rate_hz, self.tick, name="servo")
+        node.log.info("servo ready", extra={"profile": self.robot.profile.name, "joints": len(self.names),
+                                            "params": path.name, "strategy": self.core.strategy})
+
+    # -------------------------------------------------------------- inputs (Zenoh threads)
+    def _on_reference(self, msg: JointReference) -> None:
+        try:
+            self.core.on_reference(msg.names, msg.q, msg.qd, msg.qdd, source=msg.header.source, seq=msg.header.seq,
+                                   stamp_ns=msg.header.stamp_ns, recv_ns=time.monotonic_ns(),
+                                   trace=msg.header.trace())
+        except ValueError as exc:
+            self.node.count_error("references_rejected", "retarget/reference", exc)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            self.core.on_state(msg.names, msg.q, msg.qd, msg.tau, msg.header.stamp_ns, time.monotonic_ns(),
+                               msg.header.trace())
+        except ValueError as exc:
+            self.node.count_error("states_rejected", "robot/state", exc)
+
+    def _on_hands(self, msg: HandCommand) -> None:
+        """Hand commands bypass tracking (paper Section V): passed straight to the robot."""
+        self.hands_pub.put(HandCommand(header=self.hands_pub.header(msg.header.trace()), side=msg.side,
+                                       action=msg.action, closure=msg.closure))
+        self.node.metrics.count("hand_commands_passed")
+
+    def _on_command(self, msg: ServoCommand) -> None:
+        self.node.log.info(f"servo command: {msg.action}", extra={"from": msg.header.source, "reason": msg.reason})
+        self.core.on_command(msg.action)
+
+    # -------------------------------------------------------------- the loop
+    def tick(self, now_ns: int) -> None:
+        res = self.core.tick(now_ns)
+        changed = False
+        if res is not None:
+            self.command_pub.put(JointCommand(
+                header=self.command_pub.header(res.trace), names=self.names, position=res.position.tolist(),
+                velocity=None if res.velocity is None else res.velocity.tolist()))
+            changed = res.mode_changed
+            if changed:
+                self.node.log.info(f"mode {self.core.mode.mode}: {self.core.mode.reason}")
+        if changed or self.ticks % self.status_every == 0:
+            self.status_pub.put(self.status())
+        self.ticks += 1
+
+    def status(self) -> ServoStatus:
+        core = self.core
+        reason = core.mode.reason if core.tick_count() else "waiting for robot state"
+        loop = self.node.loops[0].timer.stats() if self.node.loops else None
+        return ServoStatus(header=self.status_pub.header(), mode=core.mode.mode, contact=core.detector.contact,
+                           residual=core.residual, threshold=core.detector.on, reason=reason[:200], loop=loop,
+                           tracking_error_max=core.tracking_error_max)
+
+
+def setup(node: Node, cfg: ServoConfig) -> ServoService:
+    return ServoService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("servo", "issue 5")
+    return run_service("servo", ServoConfig, setup, argv, description=__doc__ or "")
 
 
 if __name__ == "__main__":

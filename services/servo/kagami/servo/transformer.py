@@ -69,10 +69,16 @@ class UnitParams:
         return UnitParams(tuple(names), self.kp[ix], self.kd[ix], self.kf[ix], self.bias[ix], self.tau_max[ix],
                           self.fit_rms[ix], self.meta)
 
+    def takes_velocity(self) -> bool:
+        """True when every joint's unit honours a velocity command (identified k_f clearly > 0)."""
+        return bool(np.all(self.kf > 0.2 * np.maximum(self.kd, 1e-9)))
+
     def default_strategy(self) -> Strategy:
-        """``velocity`` when every joint takes a velocity command (k_f clearly > 0), else ``position``."""
-        return "velocity" if bool(np.all(self.kf > 0.2 * np.maximum(self.kd, 1e-9))) and np.all(self.kf > 0) \
-            else "position"
+        """``position``: the torque rides on the position command, the velocity command (when the
+        unit takes one) follows the measured velocity. Preferred over ``velocity`` because robots
+        clamp velocity commands to the joint velocity limit, which would cut the delivered torque
+        (q̇_c = q̇ + τ/k_f exceeds it for large torques), while the position offset τ/k_p is small."""
+        return "position"
 
     # ------------------------------------------------------------ file format
     def to_json(self) -> dict:

@@ -1,0 +1,216 @@
+"""``kagami servo ...``: servo tools. ``kagami servo identify`` identifies the position control
+units of a running robot (or the sim) through the normal keys and writes the parameter file the
+servo loads (paper Section VIII: the transformer "has to be identified previously").
+
+Procedure: wait for ``robot/state``; hold the current posture for ``--settle`` s; excite every
+servo joint at once with independent random steps of position offset and velocity command
+(:func:`kagami.servo.identify.excitation`), one command per received state so every state sample
+pairs with the command in effect; hold the start posture again; fit each joint
+(:func:`kagami.servo.identify.fit_unit`) on the measured actuator torque. ``--compare-profile``
+prints the profile's actuator values beside the fit (for checking against a sim; never used by the
+fit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from kagami.protocol import JointCommand, JointState
+from kagami.runtime import config as cfgmod
+from kagami.runtime.node import Node
+
+from .identify import excitation, fit_unit
+from .robot import ServoRobot, default_params_path
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
+
+
+class StateInbox:
+    """Received robot states, handed to the identification loop one at a time."""
+
+    def __init__(self) -> None:
+        self._items: deque[JointState] = deque(maxlen=64)
+        self._cond = threading.Condition()
+
+    def add(self, msg: JointState) -> None:
+        with self._cond:
+            self._items.append(msg)
+            self._cond.notify_all()
+
+    def next(self, timeout: float) -> JointState | None:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not self._items:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+            return self._items.popleft()
+
+    def drain(self) -> None:
+        with self._cond:
+            self._items.clear()
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kagami servo", description="Servo tools.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    ident = sub.add_parser("identify", help="identify the robot's position control units and write the parameter file",
+                           description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ident.add_argument("--profile", default="talos", help="robot profile (name or .toml path) [default: talos]")
+    ident.add_argument("--out", default="", help="parameter file to write [default: services/servo/params/<profile>.json]")
+    ident.add_argument("--duration", type=float, default=10.0, help="excitation length, s [default: 10]")
+    ident.add_argument("--amplitude", type=float, default=0.08, help="position step amplitude, rad [default: 0.08]")
+    ident.add_argument("--velocity", type=float, default=0.4, help="velocity command amplitude, rad/s [default: 0.4]")
+    ident.add_argument("--hold", type=float, default=0.06, help="hold time of each step, s [default: 0.06]")
+    ident.add_argument("--settle", type=float, default=0.5, help="hold before and after the excitation, s [default: 0.5]")
+    ident.add_argument("--seed", type=int, default=0, help="random seed of the excitation [default: 0]")
+    ident.add_argument("--rate", type=float, default=200.0, help="expected robot state rate, Hz [default: 200]")
+    ident.add_argument("--compare-profile", action="store_true",
+                       help="print the profile's actuator parameters beside the fit (sim check)")
+    cfgmod.add_arguments(ident, cfgmod.CommonConfig, group="connection options")
+    return parser
+
+
+def _node(args: argparse.Namespace) -> Node:
+    common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
+    if not common.service_id:
+        common = cfgmod.CommonConfig(**{**common.__dict__, "service_id": f"cli-servo-identify-{os.getpid()}"})
+    return Node("cli-servo-identify", common, announce=False)
+
+
+def _positions(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    index = {n: i for i, n in enumerate(msg.names)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        raise ValueError(f"robot state lacks joints: {', '.join(missing)}")
+    ix = [index[n] for n in names]
+    return np.asarray(msg.q)[ix], np.asarray(msg.qd)[ix], np.asarray(msg.tau)[ix]
+
+
+def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: Path) -> int:
+    names = list(robot.names)
+    inbox = StateInbox()
+    node.subscribe("robot/state", JointState, inbox.add)
+    pub = node.publisher("robot/command", JointCommand)
+    first = inbox.next(10.0)
+    if first is None:
+        print(f"kagami servo identify: no robot state on {node.robot}/robot/state within 10 s "
+              "(is the sim or robot running? is --robot right?)", file=sys.stderr)
+        return EXIT_ERROR
+    if not pub.wait_matched(10.0):
+        print("kagami servo identify: nobody subscribes to robot/command", file=sys.stderr)
+        return EXIT_ERROR
+    q0, _, _ = _positions(first, names)
+    lim = robot.limits()
+    ex = excitation(q0, lim.q_min, lim.q_max, amplitude=args.amplitude, velocity=args.velocity, hold_s=args.hold,
+                    duration_s=args.duration, rate_hz=args.rate, seed=args.seed)
+    settle = int(round(args.settle * args.rate))
+    zeros = np.zeros(len(names))
+    plan_q = np.vstack([np.tile(q0, (settle, 1)), ex.q_c, np.tile(q0, (settle, 1))])
+    plan_qd = np.vstack([np.tile(zeros, (settle, 1)), ex.qd_c, np.tile(zeros, (settle, 1))])
+    excite = np.zeros(len(plan_q), dtype=bool)
+    excite[settle:settle + len(ex.q_c)] = True
+    changed = np.zeros(len(plan_q), dtype=bool)
+    changed[settle:settle + len(ex.q_c)] = ex.changed
+    rows: list[tuple[np.ndarray, ...]] = []
+    inbox.drain()
+    last_stamp = first.header.stamp_ns
+    sent: tuple[np.ndarray, np.ndarray, bool] | None = None
+    skip = 0
+    print(f"identifying {len(names)} joints: {args.duration:.0f} s of excitation ...", file=sys.stderr)
+    for k in range(len(plan_q)):
+        msg = inbox.next(2.0)
+        if msg is None:
+            print("kagami servo identify: robot state stopped arriving", file=sys.stderr)
+            return EXIT_ERROR
+        if msg.header.stamp_ns <= last_stamp:
+            continue
+        last_stamp = msg.header.stamp_ns
+        q, qd, tau = _positions(msg, names)
+        if sent is not None and sent[2] and skip == 0:
+            rows.append((sent[0], sent[1], q, qd, tau))
+        skip = max(0, skip - 1)
+        if changed[k]:
+            skip = 1  # the first state after a change may still show the previous command
+        pub.put(JointCommand(header=pub.header(msg.header.trace()), names=names, position=plan_q[k].tolist(),
+                             velocity=plan_qd[k].tolist()))
+        sent = (plan_q[k], plan_qd[k], bool(excite[k]))
+    if len(rows) < 100:
+        print(f"kagami servo identify: only {len(rows)} usable samples", file=sys.stderr)
+        return EXIT_ERROR
+    qc, qdc, qs, qds, taus = (np.array(x) for x in zip(*rows))
+    try:
+        fit = fit_unit(names, qc, qdc, qs, qds, taus,
+                       meta={"profile": robot.profile.name, "samples": len(rows), "duration_s": args.duration,
+                             "amplitude_rad": args.amplitude, "velocity_rad_s": args.velocity, "hold_s": args.hold,
+                             "seed": args.seed, "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+    except ValueError as exc:
+        print(f"kagami servo identify: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    fit.save(out)
+    _report(fit, robot, args.compare_profile)
+    print(f"wrote {out} ({len(rows)} samples)", file=sys.stderr)
+    return EXIT_OK
+
+
+def _report(fit, robot: ServoRobot, compare: bool) -> None:  # noqa: ANN001
+    head = f"{'joint':22s} {'kp':>9s} {'kd':>8s} {'kf':>8s} {'tau_max':>8s} {'rms':>6s}"
+    if compare:
+        head += f"   {'true kp':>8s} {'true kv':>8s} {'true tau':>8s}  {'kp err':>6s} {'kv err':>6s}"
+    print(head)
+    errs = []
+    for i, n in enumerate(fit.names):
+        line = (f"{n:22s} {fit.kp[i]:9.1f} {fit.kd[i]:8.2f} {fit.kf[i]:8.2f} {fit.tau_max[i]:8.1f} "
+                f"{fit.fit_rms[i]:6.3f}")
+        if compare:
+            a = robot.profile.actuators[n]
+            ekp, ekv = fit.kp[i] / a.kp_position - 1, fit.kd[i] / a.kv_velocity - 1
+            errs.append((abs(ekp), abs(ekv)))
+            line += (f"   {a.kp_position:8.1f} {a.kv_velocity:8.2f} {a.torque_limit:8.1f}  {100 * ekp:+5.1f}% "
+                     f"{100 * ekv:+5.1f}%")
+        print(line)
+    if errs:
+        e = np.array(errs)
+        print(f"IDENTIFY kp_err_pct_max={100 * e[:, 0].max():.1f} kv_err_pct_max={100 * e[:, 1].max():.1f}")
+
+
+def identify_main(args: argparse.Namespace) -> int:
+    try:
+        robot = ServoRobot.load(args.profile)
+    except ValueError as exc:
+        print(f"kagami servo identify: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if not (args.duration > 0 and args.amplitude > 0 and args.hold > 0 and args.rate > 0):
+        print("kagami servo identify: --duration, --amplitude, --hold and --rate must be positive", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out) if args.out else default_params_path(robot.profile.name)
+    node = _node(args)
+    try:
+        return run_identify(node, robot, args, out)
+    except KeyboardInterrupt:
+        return EXIT_ERROR
+    finally:
+        node.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    if args.command == "identify":
+        return identify_main(args)
+    parser.print_help(sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
