@@ -11,7 +11,7 @@ sways), ``wave`` (right hand up, forearm swings side to side), ``reach_forward``
 forward), ``raise_both`` (both arms overhead), ``point`` (right arm points forward-right),
 ``clap`` (hands meet in front of the chest). :class:`Demonstrator` cycles through them (or repeats
 one), blending between gestures with a smoothstep over ``blend_s`` seconds (directions are
-normalised linear blends, so lengths stay exact). A slow lateral sway and head motion run
+spherical blends, so lengths stay exact). A slow lateral sway and head motion run
 throughout.
 
 Pure numpy: no Zenoh, no OpenCV.
@@ -136,11 +136,17 @@ def smoothstep(x: float) -> float:
 
 
 def _blend(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
-    v = (1.0 - w) * a + w * b
-    n = float(np.linalg.norm(v))
-    if n < 1e-6:  # opposite directions: pass through the perpendicular of least change
-        return b if w >= 0.5 else a
-    return v / n
+    """Spherical linear interpolation of unit vectors (uniform angular speed in ``w``)."""
+    dot = float(np.clip(np.dot(a, b), -1.0, 1.0))
+    angle = math.acos(dot)
+    if angle < 1e-9:
+        return b.copy()
+    if math.pi - angle < 1e-6:  # opposite: turn about any perpendicular axis
+        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        perp /= np.linalg.norm(perp)
+        return math.cos(w * math.pi) * a + math.sin(w * math.pi) * perp
+    s = math.sin(angle)
+    return (math.sin((1.0 - w) * angle) * a + math.sin(w * angle) * b) / s
 
 
 def blend_arms(a: ArmPose, b: ArmPose, w: float) -> ArmPose:
