@@ -1,14 +1,186 @@
-"""Kagami console service: wiring to Zenoh (not implemented yet, see issue 8)."""
+"""Kagami operator console: the robot, the human and every service's health in the browser (viser).
+
+Open the printed URL. The console binds to localhost unless ``--host`` says otherwise (viser has
+no authentication). Several browsers may watch at once; they share one panel.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
+from dataclasses import dataclass
 
-from kagami.runtime.service import not_implemented
+import viser
+
+from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
+                             RetargetStatus, ServiceHealth, ServoCommand, ServoStatus, SourceControl, SpeechCommand,
+                             TaskFrame, Utterance)
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node, Publisher
+from kagami.runtime.service import run_service
+
+from . import actions
+from .actions import PushSpec
+from .badge import badge
+from .history import validate_text
+from .robot import ConsoleRobot, load_robot
+from .scene import RobotScene
+from .state import ConsoleState
+from .ui import WARN, ConsoleUi
+from .views import SceneTracker
+
+
+@dataclass(frozen=True)
+class ConsoleConfig:
+    host: str = opt("127.0.0.1", "address the web server binds (0.0.0.0 exposes it: viser has no authentication)")
+    port: int = opt(8080, "web server port (viser takes the next free one if taken; the URL is logged)")
+    profile: str = opt("talos", "robot profile (name or .toml path) whose model is drawn; 'none' draws no robot")
+    render_hz: float = opt(30.0, "3-D scene update rate")
+    panel_hz: float = opt(4.0, "text panels and plots update rate")
+    collision_warn_m: float = opt(0.05, "highlight the nearest self-collision pair below this distance (m)")
+    reply_timeout_s: float = opt(3.0, "a typed command without a parse after this long shows 'no reply'")
+    servo_stale_s: float = opt(1.0, "ServoStatus older than this shows the mode as unknown")
+    push_left: str = opt("arm_left_7_link", "body pushed by 'Push the arm' (left)")
+    push_right: str = opt("arm_right_7_link", "body pushed by 'Push the arm' (right)")
+    clips: tuple[str, ...] = opt((), "BVH clips offered for the bvh motion source (comma-separated; empty: free text)")
+
+
+class Operator:
+    """The publishing side of the buttons (see :class:`kagami.console.ui.Operator`)."""
+
+    def __init__(self, node: Node, state: ConsoleState) -> None:
+        self.node, self.state = node, state
+        self.utter: Publisher[Utterance] = node.publisher("speech/utterance", Utterance)
+        self.servo_pub: Publisher[ServoCommand] = node.publisher("servo/command", ServoCommand)
+        self.hands: Publisher[HandCommand] = node.publisher("hands/command", HandCommand)
+        self.control: Publisher[SourceControl] = node.publisher("perception/control", SourceControl)
+        self.wrench: Publisher[ExternalWrench] = node.publisher("sim/wrench", ExternalWrench)
+
+    @staticmethod
+    def _heard(pub: Publisher, who: str, done: str) -> str:
+        return done if pub.matched() else f"{WARN} {done}, but no {who} is listening"
+
+    def servo(self, action: str) -> str:
+        if action not in ("estop", "resume", "reset", "stop"):
+            raise ValueError(f"unknown servo action {action!r}")
+        self.servo_pub.put(actions.servo_command(self.servo_pub.header(), action, "console"))
+        self.state.sent_servo(action)
+        self.node.metrics.count(f"sent_{action}")
+        self.node.log.info(f"servo {action} sent", extra={"action": action})
+        return self._heard(self.servo_pub, "servo", "E-STOP sent to the servo" if action == "estop" else f"{action} sent")
+
+    def say(self, text: str) -> str:
+        clean = validate_text(text)
+        header = self.utter.header()
+        self.state.sent_utterance(clean, header)
+        self.utter.put(actions.utterance(header, clean))
+        return self._heard(self.utter, "speech service", f"sent “{clean}”")
+
+    def hand(self, side: str, action: str) -> str:
+        self.hands.put(actions.hand_command(self.hands.header(), side, action))
+        return self._heard(self.hands, "servo", f"{side} hand: {action}")
+
+    def source(self, action: str, source: str, item: str) -> str:
+        self.control.put(actions.source_control(self.control.header(), action, source, item))
+        return self._heard(self.control, "perception service", f"motion source {source}: {action}")
+
+    def push(self, spec: PushSpec) -> str:
+        self.wrench.put(actions.push(self.wrench.header(), spec))
+        return self._heard(self.wrench, "simulator", f"pushing {spec.body} {spec.direction} with {spec.force_n:g} N "
+                                                     f"for {spec.duration_s:g} s")
+
+
+class Console:
+    """Wires state, scene and panel to the node (created by :func:`setup`)."""
+
+    def __init__(self, node: Node, cfg: ConsoleConfig) -> None:
+        self.node, self.cfg = node, cfg
+        self.robot: ConsoleRobot | None = None if cfg.profile.lower() == "none" else load_robot(cfg.profile)
+        if self.robot is not None and self.robot.mesh_errors:
+            node.log.warning(f"{len(self.robot.mesh_errors)} visual meshes not loaded: {self.robot.mesh_errors[0]}")
+        self.state = ConsoleState(reply_timeout_s=cfg.reply_timeout_s)
+        self.server = viser.ViserServer(host=cfg.host, port=cfg.port, verbose=False)
+        self.url = f"http://{cfg.host}:{self.server.get_port()}"
+        self.ops = Operator(node, self.state)
+        self.ui = ConsoleUi(self.server, self.ops, robot_name=self.robot.name if self.robot else "no robot model",
+                            push_bodies={"left arm": cfg.push_left, "right arm": cfg.push_right}, clips=cfg.clips)
+        self.scene = RobotScene(self.server, self.robot)
+        self.tracker = SceneTracker(self.robot, warn_distance=cfg.collision_warn_m)
+        s = self.state
+        node.subscribe("robot/state", JointState, s.on_state)
+        node.subscribe("retarget/reference", JointReference, s.on_reference)
+        node.subscribe("human/keypoints", BodyKeypoints, s.on_keypoints)
+        node.subscribe("sync/frame", TaskFrame, s.on_frame)
+        node.subscribe("retarget/status", RetargetStatus, s.on_retarget)
+        node.subscribe("servo/status", ServoStatus, s.on_servo)
+        node.subscribe("speech/command", SpeechCommand, s.on_speech)
+        node.subscribe("health/*", ServiceHealth, s.on_health)
+        node.watch_alive(s.on_alive)
+        node.add_counters(self.counters)
+        node.rate_loop(cfg.render_hz, self.render, name="render")
+        node.rate_loop(cfg.panel_hz, self.panels, name="panels")
+        self._unknown_logged = False
+        node.log.info(f"console at {self.url}", extra={"url": self.url})
+        print(f"Kagami console: open {self.url}", flush=True)
+
+    def counters(self) -> dict[str, int]:
+        return {**self.state.counter_values(), "browsers": len(self.server.get_clients())}
+
+    def render(self, _tick: int) -> None:
+        up = self.tracker.step(self.state.snapshot())
+        if up.unknown_joints:
+            self.state.counters["unknown_joint_names"] += 1
+            if not self._unknown_logged:
+                self._unknown_logged = True
+                self.node.log.warning(f"joint names not in the {self.robot.name if self.robot else ''} model "
+                                      f"(ignored): {', '.join(up.unknown_joints[:5])}")
+        with self.server.atomic():
+            if up.robot is not None:
+                self.scene.pose_robot(up.robot)
+            if up.ghost is not None:
+                self.scene.pose_ghost(up.ghost)
+            if up.skeleton is not None:
+                self.scene.skeleton(up.skeleton if self.ui.show_human.value else None)
+            if up.targets is not None:
+                self.scene.targets(up.targets if self.ui.show_human.value else {})
+            if up.nudges is not None:
+                self.scene.nudges(up.nudges)
+                self.ui.show_nudges(up.nudges, up.selected)
+            if up.pair is not None:
+                self.scene.highlight(up.pair.highlight, up.link_positions)
+                self.ui.show_collision(up.pair.pair, up.pair.distance, up.pair.highlight is not None)
+
+    def panels(self, _tick: int) -> None:
+        now = time.monotonic()
+        snap = self.state.snapshot(now)
+        servo = snap.servo
+        self.ui.show_badge(badge(servo.msg if servo else None, servo.at if servo else None, now,  # type: ignore[arg-type]
+                                 servo_alive=snap.servo_alive, estop_sent_at=snap.estop_sent_at,
+                                 stale_s=self.cfg.servo_stale_s))
+        self.ui.show_history(snap.history)
+        with self.state.lock:
+            rows = self.state.board.rows(now)
+        self.ui.show_services(rows)
+        self.scene.show_ghost(bool(self.ui.show_ghost.value))
+        self.state.sample_latency(now)
+        with self.state.lock:
+            tracking = self.state.tracking.arrays(now)
+            jitter = self.state.jitter.arrays(now)
+            latency = self.state.latency.arrays(now)
+        self.ui.show_plot("tracking", tracking)
+        self.ui.show_plot("jitter", jitter)
+        self.ui.show_plot("latency", latency)
+
+    def close(self) -> None:
+        self.server.stop()
+
+
+def setup(node: Node, cfg: ConsoleConfig) -> Console:
+    return Console(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("console", "issue 8")
+    return run_service("console", ConsoleConfig, setup, argv, description=__doc__)
 
 
 if __name__ == "__main__":

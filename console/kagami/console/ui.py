@@ -1,0 +1,163 @@
+"""The console's control panel in viser: e-stop, mode badge, command box with history, robot
+controls, services panel and live plots. Widgets are created on the server, so every browser
+that connects shares them. Button callbacks call an :class:`Operator` (the service's publisher
+side); a ValueError it raises is shown to the operator next to the control, never swallowed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+import viser
+
+from . import render
+from .actions import PUSH_DIRECTIONS, PushSpec
+from .badge import Badge
+from .health_board import ServiceRow
+from .history import Entry
+from .skeleton import NudgeTarget
+
+
+class Operator(Protocol):
+    """What the buttons do (implemented by the service; each returns a short confirmation)."""
+
+    def servo(self, action: str) -> str: ...
+    def say(self, text: str) -> str: ...
+    def hand(self, side: str, action: str) -> str: ...
+    def source(self, action: str, source: str, item: str) -> str: ...
+    def push(self, spec: PushSpec) -> str: ...
+
+
+WARN = "⚠"
+"""An Operator confirmation starting with this is shown as a warning (sent, but nobody listens)."""
+
+PLOT_SERIES = {
+    "tracking": ({"label": "t (s)"}, {"label": "max |q_r - q| (rad)", "stroke": "#e03131", "width": 2}),
+    "jitter": ({"label": "t (s)"}, {"label": "p50 (ms)", "stroke": "#1971c2", "width": 2},
+               {"label": "p99 (ms)", "stroke": "#f08c00", "width": 2}),
+    "latency": ({"label": "t (s)"}, {"label": "keypoints→reference (ms)", "stroke": "#2f9e44", "width": 2},
+                {"label": "keypoints→robot state (ms)", "stroke": "#862e9c", "width": 2}),
+}
+
+
+def _empty(n: int) -> tuple[np.ndarray, ...]:
+    return tuple(np.zeros(1) for _ in range(n))
+
+
+class ConsoleUi:
+    """Builds the panel once; ``show_*`` methods update it (called from the panel loop)."""
+
+    def __init__(self, server: viser.ViserServer, op: Operator, *, robot_name: str, push_bodies: dict[str, str],
+                 clips: tuple[str, ...] = ()) -> None:
+        self.server = server
+        self.op = op
+        gui = server.gui
+        gui.configure_theme(control_width="large", show_share_button=False, dark_mode=False)
+        gui.set_panel_label(f"Kagami console · {robot_name}")
+        # ---- always visible: e-stop first, then the mode badge and servo buttons
+        self.estop = gui.add_button("EMERGENCY STOP", color="red", icon=viser.Icon.HAND_STOP,
+                                    hint="Emergency stop: sent straight to the servo (latches until Reset)")
+        self.estop.on_click(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
+        self.badge = gui.add_html(render.badge_html(Badge("unknown", "NO SERVO", "#868e96", "starting", None, False)))
+        self.servo_buttons = gui.add_button_group("Servo", ("Resume", "Stop", "Reset"),
+                                                  hint="Resume tracking · hold posture · release a latched e-stop")
+        self.servo_buttons.on_click(lambda ev: self._do(self.feedback, lambda: op.servo(ev.target.value.lower())))
+        self.feedback = gui.add_html(self._note(""))
+        tabs = gui.add_tab_group()
+        # ---- command
+        with tabs.add_tab("Command", viser.Icon.MESSAGE):
+            self.command = gui.add_text("Command", initial_value="",
+                                        hint="e.g. 'open left hand', 'move right hand forward', 'stop', 'resume'")
+            self.send = gui.add_button("Send", icon=viser.Icon.SEND)
+            self.send.on_click(lambda _: self._say())
+            self.command_note = gui.add_html(self._note(""))
+            self.history = gui.add_html(render.history_html([]))
+            self.nudge_panel = gui.add_html(render.nudges_html([], None))
+        # ---- robot
+        with tabs.add_tab("Robot", viser.Icon.ROBOT):
+            self.hands = {}
+            for side in ("left", "right"):
+                group = gui.add_button_group(f"{side.capitalize()} hand", ("Open", "Close"))
+                group.on_click(lambda ev, s=side: self._do(self.robot_note, lambda: op.hand(s, ev.target.value.lower())))
+                self.hands[side] = group
+            self.source_kind = gui.add_dropdown("Motion source", ("synthetic", "bvh"), initial_value="synthetic")
+            self.clip = (gui.add_dropdown("BVH clip", clips, initial_value=clips[0]) if clips
+                         else gui.add_text("BVH clip", initial_value="", hint="clip file the perception service can read"))
+            self.motion = gui.add_button_group("Motion", ("Start", "Stop"))
+            self.motion.on_click(lambda ev: self._do(self.robot_note, lambda: op.source(
+                ev.target.value.lower(), self.source_kind.value, str(self.clip.value))))
+            self.push_arm = gui.add_dropdown("Push arm", tuple(push_bodies), initial_value=next(iter(push_bodies)))
+            self.push_dir = gui.add_dropdown("Direction", tuple(PUSH_DIRECTIONS), initial_value="backward")
+            self.push_force = gui.add_number("Force (N)", 40.0, min=1.0, max=500.0, step=1.0)
+            self.push_time = gui.add_number("Duration (s)", 0.5, min=0.05, max=10.0, step=0.05)
+            self.push_button = gui.add_button("Push the arm", icon=viser.Icon.HAND_FINGER,
+                                              hint="Sends an ExternalWrench to the simulator: watch the mode go floating")
+            self.push_button.on_click(lambda _: self._do(self.robot_note, lambda: op.push(PushSpec(
+                push_bodies[self.push_arm.value], self.push_dir.value, float(self.push_force.value),
+                float(self.push_time.value)))))
+            self.robot_note = gui.add_html(self._note(""))
+            self.show_ghost = gui.add_checkbox("Show reference ghost", True)
+            self.show_human = gui.add_checkbox("Show human skeleton", True)
+            self.collision = gui.add_html(render.collision_html(None, None, False))
+        # ---- services
+        with tabs.add_tab("Services", viser.Icon.HEART_RATE_MONITOR):
+            self.services = gui.add_html(render.services_html([]))
+        # ---- plots
+        with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+            self.plots = {
+                "tracking": gui.add_uplot(_empty(2), PLOT_SERIES["tracking"], title="Joint tracking error", aspect=2.0),
+                "jitter": gui.add_uplot(_empty(3), PLOT_SERIES["jitter"], title="Servo loop jitter", aspect=2.0),
+                "latency": gui.add_uplot(_empty(3), PLOT_SERIES["latency"], title="End-to-end latency", aspect=2.0),
+            }
+        self._last_html: dict[int, str] = {}
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _note(text: str, ok: bool = True) -> str:
+        color = "#2f9e44" if ok and not text.startswith(WARN) else "#e03131"
+        return f'<div class="note" style="font-size:0.85em;color:{color}">{text}</div>'
+
+    def _do(self, where: viser.GuiHtmlHandle, action: Callable[[], str]) -> None:
+        try:
+            self._set(where, self._note(render.escape(action())))
+        except ValueError as exc:
+            self._set(where, self._note(render.escape(str(exc)), ok=False))
+
+    def _say(self) -> None:
+        text = str(self.command.value)
+        try:
+            msg = self.op.say(text)
+        except ValueError as exc:
+            self._set(self.command_note, self._note(render.escape(str(exc)), ok=False))
+            return
+        self.command.value = ""
+        self._set(self.command_note, self._note(render.escape(msg)))
+
+    def _set(self, handle: viser.GuiHtmlHandle, html: str) -> None:
+        """Update an HTML element only when its content changed (saves websocket traffic)."""
+        if self._last_html.get(id(handle)) != html:
+            self._last_html[id(handle)] = html
+            handle.content = html
+
+    # ------------------------------------------------------------------ updates
+    def show_badge(self, b: Badge) -> None:
+        self._set(self.badge, render.badge_html(b))
+
+    def show_history(self, entries: list[Entry] | tuple[Entry, ...]) -> None:
+        self._set(self.history, render.history_html(entries))
+
+    def show_nudges(self, targets: list[NudgeTarget], selected: str | None) -> None:
+        self._set(self.nudge_panel, render.nudges_html(targets, selected))
+
+    def show_services(self, rows: list[ServiceRow]) -> None:
+        self._set(self.services, render.services_html(rows))
+
+    def show_collision(self, pair: tuple[str, str] | None, distance: float | None, warn: bool) -> None:
+        self._set(self.collision, render.collision_html(pair, distance, warn))
+
+    def show_plot(self, name: str, data: tuple[np.ndarray, ...]) -> None:
+        if len(data[0]) < 2:
+            return
+        self.plots[name].data = data

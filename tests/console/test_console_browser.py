@@ -1,0 +1,148 @@
+"""The console in a real browser (Debian chromium driven by Playwright, never a downloaded one).
+
+Starts the console on the test bus, plus the speech service when it is implemented. When
+``python -m kagami.speech`` reports "not implemented yet" (exit code 3), the test bus answers
+each Utterance with a SpeechCommand itself, as a stand-in for the speech process. The servo is
+stood in for the same way: the test publishes ServoStatus (tracking, then estop once the
+console's ServoCommand arrives), exactly as the servo's contract says. The robot's joint state
+moves the left elbow so the page shows a live robot.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from kagami.protocol import (BodyKeypoints, HandCommandSpec, JointState, RejectionSpec, ServoCommand, ServoStatus,
+                             SpeechCommand, Utterance)
+from kagami.runtime.harness import ServiceProcess
+
+CHROMIUM = Path("/usr/bin/chromium")
+HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def speech_or_stand_in(bus) -> ServiceProcess | None:
+    """Start the real speech service; None when it is not implemented yet (exit code 3)."""
+    proc = ServiceProcess(bus, "speech")
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        if proc.proc.poll() is not None:
+            if proc.proc.returncode == 3:
+                return None
+            raise AssertionError(f"speech service exited with {proc.proc.returncode}:\n{proc.output()}")
+        if bus.alive.get("speech"):
+            return proc
+        time.sleep(0.1)
+    proc.stop()
+    raise AssertionError(f"speech service neither alive nor exited within 20 s:\n{proc.output()}")
+
+
+class StandInServo:
+    """Publishes ServoStatus at 10 Hz; latches estop when a ServoCommand estop arrives."""
+
+    def __init__(self, bus) -> None:
+        self.pub = bus.publisher("servo/status", ServoStatus)
+        self.mode = "tracking"
+        self.commands = bus.collect("servo/command", ServoCommand)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.thread.start()
+
+    def run(self) -> None:
+        while not self.stop.wait(0.1):
+            if any(c.action == "estop" for c in self.commands.messages):
+                self.mode = "estop"
+            self.pub.put(ServoStatus(header=self.pub.header(), mode=self.mode, contact=False, residual=0.1,
+                                     threshold=1.0, reason="e-stop from console" if self.mode == "estop" else ""))
+
+
+def robot_motion(bus, stop: threading.Event) -> None:
+    """JointState at 50 Hz (left elbow bends) and a standing human's keypoints at 14 Hz."""
+    state = bus.publisher("robot/state", JointState)
+    kp = bus.publisher("human/keypoints", BodyKeypoints)
+    names = ["head", "neck", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist",
+             "right_wrist", "waist"]
+    k = 0
+    while not stop.wait(0.02):
+        t = k * 0.02
+        q = [0.3, 0.4, -1.0 - 0.5 * math.sin(t), -0.6, 0.2]
+        state.put(JointState(header=state.header(), names=JOINTS, q=q, qd=[0.0] * 5, tau=[0.0] * 5))
+        if k % 4 == 0:
+            pts = [[0, 0, 1.70], [0, 0, 1.50], [0, 0.19, 1.45], [0, -0.19, 1.45], [0.05, 0.25, 1.18],
+                   [0.25, -0.22, 1.30], [0.30, 0.28, 0.95], [0.45, -0.20, 1.45], [0, 0, 1.0]]
+            kp.put(BodyKeypoints(header=kp.header(), names=names, points=pts, confidence=[1.0] * 9))
+        k += 1
+
+
+def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium not installed (apt-get install chromium)")
+    playwright = pytest.importorskip("playwright.sync_api")
+    console, url = start_console()
+    speech = speech_or_stand_in(bus)
+    stand_in = speech is None
+    if stand_in:  # stand-in for the speech process: answer utterances on the bus
+        replies = bus.publisher("speech/command", SpeechCommand)
+
+        def answer(u: Utterance) -> None:
+            if u.text == "open left hand":
+                cmd, describe = HandCommandSpec(side="left", action="open"), "open the left hand"
+            else:
+                cmd, describe = RejectionSpec(reason=f"'{u.text}' is not in the grammar",
+                                              suggestions=["open left hand", "move right hand forward"]), ""
+            replies.put(SpeechCommand(header=replies.header(origin=u.header.trace()), text=u.text, command=cmd,
+                                      describe=describe))
+        bus.node.subscribe("speech/utterance", Utterance, answer)
+    servo = StandInServo(bus)
+    stop = threading.Event()
+    mover = threading.Thread(target=robot_motion, args=(bus, stop), daemon=True)
+    mover.start()
+    try:
+        with playwright.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
+            page = browser.new_page(viewport={"width": 1500, "height": 950})
+            page.goto(url)
+            page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
+            command = page.locator("xpath=//label[normalize-space()='Command']/ancestor::div[.//input][1]//input")
+            command.fill("open left hand")
+            page.get_by_role("button", name="Send").click()
+            parsed = page.locator('.history-entry[data-status="parsed"]')
+            parsed.wait_for(timeout=20_000)
+            assert "open left hand" in parsed.first.inner_text()
+            if stand_in:
+                assert "open the left hand" in parsed.first.inner_text()
+            command.fill("dance the tango")
+            page.get_by_role("button", name="Send").click()
+            rejected = page.locator('.history-entry[data-status="rejected"]')
+            rejected.wait_for(timeout=20_000)
+            assert "rejected" in rejected.first.inner_text()
+            page.get_by_role("button", name="EMERGENCY STOP").click()
+            servo.commands.wait_for(lambda c: c.action == "estop", timeout=20)
+            page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=20_000)
+            assert page.locator("#mode-badge").inner_text().strip() == "E-STOP LATCHED"
+            time.sleep(1.0)  # let the scene draw a few frames
+            shot = artifacts_dir / "console.png"
+            page.screenshot(path=str(shot))
+            page.get_by_role("tab", name="Services").click()
+            page.locator('tr[data-service="console"][data-state="ok"]').wait_for(timeout=20_000)
+            page.screenshot(path=str(artifacts_dir / "console-services.png"))
+            browser.close()
+        assert shot.stat().st_size > 10_000
+    finally:
+        stop.set()
+        servo.stop.set()
+        mover.join(5)
+        servo.thread.join(5)
+        if speech is not None:
+            speech.stop()
+    assert console.proc.poll() is None, console.output()
+    out = console.output()
+    assert "Traceback" not in out, out
