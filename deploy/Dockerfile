@@ -1,0 +1,60 @@
+# One image for every Kagami service and the router; docker-compose.yml runs it with a different
+# command per service. The workspace is installed from the locked uv.lock (reproducible).
+#
+#   docker build -f deploy/Dockerfile -t kagami:latest .                          # public base image
+#   docker build -f deploy/Dockerfile --build-arg BASE_IMAGE=kagami-base:bookworm \
+#                --network host -t kagami:latest .                                # local base (deploy/base)
+#
+# The base image needs python3 (3.11) with the venv module, and ca-certificates.
+ARG BASE_IMAGE=python:3.11-slim-bookworm
+FROM ${BASE_IMAGE}
+
+ARG UV_VERSION=0.13.14
+ENV LANG=C.UTF-8 \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    UV_PROJECT_ENVIRONMENT=/opt/kagami \
+    UV_PYTHON_DOWNLOADS=never \
+    UV_SYSTEM_CERTS=1 \
+    UV_LINK_MODE=copy \
+    UV_NO_CACHE=1 \
+    PATH=/opt/kagami/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
+
+# Shared libraries the wheels expect from the system (Pinocchio and coal link OpenMP's libgomp).
+RUN apt-get update -qq \
+ && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libgomp1 >/dev/null \
+ && rm -rf /var/lib/apt/lists/*
+
+# uv, in a venv of its own (Debian's python3 has no pip; pip uses the system trust store here).
+RUN python3 -m venv /opt/uv \
+ && PIP_CERT=/etc/ssl/certs/ca-certificates.crt /opt/uv/bin/pip install --no-cache-dir -q "uv==${UV_VERSION}" \
+ && ln -s /opt/uv/bin/uv /usr/local/bin/uv
+
+WORKDIR /app
+
+# Third-party dependencies first (a layer that changes only with uv.lock or a pyproject.toml).
+# Every workspace member's pyproject.toml is listed here (tests/deploy checks the list).
+COPY pyproject.toml uv.lock ./
+COPY protocol/pyproject.toml protocol/
+COPY runtime/pyproject.toml runtime/
+COPY services/perception/pyproject.toml services/perception/
+COPY services/speech/pyproject.toml services/speech/
+COPY services/sync/pyproject.toml services/sync/
+COPY services/retarget/pyproject.toml services/retarget/
+COPY services/servo/pyproject.toml services/servo/
+COPY services/sim/pyproject.toml services/sim/
+COPY console/pyproject.toml console/
+RUN uv sync --frozen --no-dev --no-install-workspace --python python3
+
+# The project itself (.dockerignore keeps .venv, .git and build outputs out).
+COPY . .
+RUN uv sync --frozen --no-dev --python python3 \
+ && python -c "import zenoh, numpy, cv2, pinocchio, coal, mujoco, viser, kagami.runtime.router" \
+ && useradd --create-home --home-dir /home/kagami --uid 10001 kagami
+
+USER kagami
+# Every service joins the router as a Zenoh client (override per service in docker-compose.yml).
+ENV KAGAMI_MODE=client \
+    KAGAMI_CONNECT=tcp/router:7447
+EXPOSE 7447 8080
+CMD ["python", "-m", "kagami.runtime.router", "--config", "deploy/zenoh-router.json5"]
