@@ -72,32 +72,7 @@ def test_round_trip_3d_rotations_compose_in_channel_order(order):
     np.testing.assert_allclose(clip.positions()[0, :3], [p0, p1, p2], atol=1e-4)
 
 
-def bandai_tpose(yaw_deg: float = 0.0, shift=(0.0, 0.0)) -> bvh.Clip:
-    """A Bandai-named skeleton (cm, 6 channels per joint) facing file +Z with its left on +X."""
-    spec = [  # name, parent, position (cm, relative to parent, unrotated)
-        ("joint_Root", None, (shift[0], 0.0, shift[1])), ("Hips", "joint_Root", (0.0, 95.0, 0.0)),
-        ("Spine", "Hips", (0.0, 15.0, 0.0)), ("Chest", "Spine", (0.0, 15.0, 0.0)),
-        ("Neck", "Chest", (0.0, 20.0, 0.0)), ("Head", "Neck", (0.0, 10.0, 0.0)),
-        ("Shoulder_L", "Chest", (5.0, 15.0, 0.0)), ("UpperArm_L", "Shoulder_L", (12.0, 0.0, 0.0)),
-        ("LowerArm_L", "UpperArm_L", (28.0, 0.0, 0.0)), ("Hand_L", "LowerArm_L", (25.0, 0.0, 0.0)),
-        ("Shoulder_R", "Chest", (-5.0, 15.0, 0.0)), ("UpperArm_R", "Shoulder_R", (-12.0, 0.0, 0.0)),
-        ("LowerArm_R", "UpperArm_R", (-28.0, 0.0, 0.0)), ("Hand_R", "LowerArm_R", (-25.0, 0.0, 0.0)),
-        ("UpperLeg_L", "Hips", (9.0, -5.0, 0.0)), ("LowerLeg_L", "UpperLeg_L", (0.0, -42.0, 0.0)),
-        ("Foot_L", "LowerLeg_L", (0.0, -40.0, 0.0)), ("Toes_L", "Foot_L", (0.0, -8.0, 14.0)),
-        ("UpperLeg_R", "Hips", (-9.0, -5.0, 0.0)), ("LowerLeg_R", "UpperLeg_R", (0.0, -42.0, 0.0)),
-        ("Foot_R", "LowerLeg_R", (0.0, -40.0, 0.0)), ("Toes_R", "Foot_R", (0.0, -8.0, 14.0)),
-    ]
-    names = [s[0] for s in spec]
-    ch = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
-    joints, row = [], []
-    for name, parent, pos in spec:
-        joints.append(bvh.Joint(name, names.index(parent) if parent else -1, pos, ch))
-        row += list(pos) + [0.0, 0.0, yaw_deg if parent is None else 0.0]
-    clip = bvh.Clip(tuple(joints), np.array([row, row]), 1 / 30, 0.01, "bandai")
-    return bvh.parse_bvh(bvh.format_bvh(clip))
-
-
-def test_human_frame_axes_units_and_origin_on_known_skeleton():
+def test_human_frame_axes_units_and_origin_on_known_skeleton(bandai_tpose):
     clip = bandai_tpose()
     assert clip.kind == "bandai" and clip.scale == pytest.approx(0.01)
     pts = bvh.human_points(clip)
@@ -110,7 +85,7 @@ def test_human_frame_axes_units_and_origin_on_known_skeleton():
 
 
 @pytest.mark.parametrize("yaw,shift", [(90.0, (0.0, 0.0)), (-135.0, (250.0, -40.0)), (30.0, (-10.0, 500.0))])
-def test_human_frame_removes_heading_and_position(yaw, shift):
+def test_human_frame_removes_heading_and_position(bandai_tpose, yaw, shift):
     ref = bvh.descriptor_track(bandai_tpose(), 14.0).points
     got = bvh.descriptor_track(bandai_tpose(yaw, shift), 14.0).points
     np.testing.assert_allclose(got, ref, atol=1e-6)
@@ -129,7 +104,7 @@ def test_resampling_rate_count_and_interpolation():
     assert len(looped) == 40 and looped.max() <= clip.duration
 
 
-def test_fps_override_changes_duration_not_poses():
+def test_fps_override_changes_duration_not_poses(bandai_tpose):
     clip = bandai_tpose()
     fast = bvh.parse_bvh(bvh.format_bvh(clip), fps=120.0)
     assert fast.frame_time == pytest.approx(1 / 120) and fast.duration == pytest.approx(1 / 120)

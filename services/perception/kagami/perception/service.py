@@ -111,6 +111,7 @@ class Perception:
         node.rate_loop(cfg.body_rate_hz, self.body_tick, name="body")
         if self.head is not None:
             node.rate_loop(cfg.head_rate_hz, self.head_tick, name="head")
+        self._status()
         node.log.info(f"body {self.player.source_name} at {cfg.body_rate_hz:g} Hz"
                       f"{'' if self.player.running else ' (waiting for start)'}, head "
                       f"{self.head.name if self.head else 'none'} at {cfg.head_rate_hz:g} Hz; "
@@ -147,6 +148,8 @@ class Perception:
 
     # -------------------------------------------------------------- body stream
     def body_tick(self, now_ns: int) -> None:
+        if not self.player.started and not self.keypoints.matched():
+            return  # a clip's clock starts when someone listens, so its beginning is not lost
         was_running = self.player.running
         reading = self.player.tick(now_ns / 1e9)
         if reading is None:

@@ -176,6 +176,11 @@ class BodyPlayer:
         return self._running
 
     @property
+    def started(self) -> bool:
+        """True once the current source's clock runs (its first tick happened)."""
+        return self._t0 is not None
+
+    @property
     def sensor(self) -> SensorModel:
         return self._sensor
 
