@@ -98,7 +98,7 @@ class TestBus:
 
     __test__ = False  # not a pytest test class
 
-    def __init__(self, robot: str = "testbot") -> None:
+    def __init__(self, robot: str = "talos") -> None:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.robot = robot
@@ -108,6 +108,7 @@ class TestBus:
         self.alive: dict[str, bool] = {}
         self._alive_cond = threading.Condition()
         self.node.watch_alive(self._on_alive)
+        self.node.go_live()
 
     def _on_alive(self, service: str, alive: bool) -> None:
         with self._alive_cond:

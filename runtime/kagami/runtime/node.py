@@ -84,7 +84,11 @@ class Node:
 
     def __init__(self, service: str, common: CommonConfig, *, log: logging.Logger | None = None,
                  announce: bool = True) -> None:
-        """``announce=False`` (command-line tools): no liveliness token and no health."""
+        """``announce=False`` (command-line tools): no liveliness token and no health.
+
+        The liveliness token is declared by :meth:`run` (or :meth:`go_live`), after the service's
+        set-up succeeded: a token on the bus means the service is up and serving.
+        """
         self.service = service
         self.service_id = common.service_id or service
         self.robot = common.robot
@@ -101,8 +105,7 @@ class Node:
         self._health_extra: list[Callable[[], dict[str, int]]] = []
         self.session = open_session(common.zenoh, service)
         self.announce = announce
-        self._token = (self.session.liveliness().declare_token(alive_key(self.robot, self.service_id))
-                       if announce else None)
+        self._token: object | None = None
         self._health = Publisher(self, f"health/{self.service_id}", ServiceHealth, express=False)
         self._declared.append(self._health)
 
@@ -187,10 +190,16 @@ class Node:
             except Exception as exc:  # noqa: BLE001
                 self.count_error("health_errors", "health", exc)
 
+    def go_live(self) -> None:
+        """Declare the liveliness token ``@alive/<service>`` (once set-up is complete)."""
+        if self.announce and self._token is None:
+            self._token = self.session.liveliness().declare_token(alive_key(self.robot, self.service_id))
+
     def run(self) -> None:
-        """Start loops and health, mark the service ok, block until :attr:`stop` is set."""
+        """Start loops and health, declare liveliness, mark the service ok, block until :attr:`stop`."""
         for loop in self.loops:
             loop.start()
+        self.go_live()
         threading.Thread(target=self._health_loop, name="health", daemon=True).start()
         if self.state == "starting":
             self.state = "ok"
@@ -212,7 +221,7 @@ class Node:
                 pass
         if self._token is not None:
             try:
-                self._token.undeclare()
+                self._token.undeclare()  # type: ignore[attr-defined]
             except Exception:  # noqa: BLE001
                 pass
         self.session.close()

@@ -123,6 +123,7 @@ def record_main(argv: Sequence[str]) -> int:
     subs = [node.session.declare_subscriber(prefix + t.suffix, on_sample) for t in TOPICS]
     thread = threading.Thread(target=writer.run, args=(stop,), daemon=True)
     thread.start()
+    node.go_live()
     print(f"kagami record: recording kagami/{node.robot}/** to {args.out} "
           f"({'for %.0f s' % args.duration if args.duration else 'Ctrl-C to stop'})", file=sys.stderr)
     try:
@@ -172,6 +173,7 @@ def replay_main(argv: Sequence[str]) -> int:
     stop = threading.Event()
     install_signal_handlers(stop)
     pubs = {k: node.publisher(k, topic_for_key(f"kagami/x/{k}").message) for k in only}
+    node.go_live()
     try:
         for pub in pubs.values():
             pub.wait_matched(3.0)
