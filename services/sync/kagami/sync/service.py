@@ -87,6 +87,14 @@ class Sync:
         with self.lock:
             built = self.core.build(now_ns)
         self.frames.put(built.message(self.frames.header(built.origin)))
+        self._health_state(built.body is not None, built.head is not None)
+
+    def _health_state(self, body: bool, head: bool) -> None:
+        """ServiceHealth says which input stream is missing (the frames still go out, marked invalid)."""
+        missing = [name for name, ok in (("keypoints", body), ("head pose", head)) if not ok]
+        self.node.message = f"no recent {' or '.join(missing)}: that part of the frame is invalid" if missing else ""
+        if self.node.state != "starting":
+            self.node.state = "degraded" if missing else "ok"
 
     def counters(self) -> dict[str, int]:
         with self.lock:
