@@ -6,9 +6,11 @@
 W_JL follows Eqs. 7-8 with the previous step's gradient; W_COL averages Eq. 11 over the N_c pairs
 the broad phase found within the activation distance (Eqs. 9-16); pairs farther away have
 ∇f ≈ 0, i.e. W_COL_j = I, and are not "checked". Speech (Section V): nudges give
-p_d = p_r + Δp; when a descriptor is selected, every other descriptor holds the position it had
-when the selection began, and the weights of joints outside the selected descriptor's chain are
-multiplied by ``selection_hold_weight`` (the selection matrix s premultiplying W).
+p_d = p_r + Δp; when a descriptor is selected, the selection matrix s gives zero priority to the
+other descriptors' references: descriptors upstream on the selected one's chain (its elbow) leave
+the task, every other descriptor holds the position it had when the selection began, and the
+weights of joints outside the selected chain are multiplied by ``selection_hold_weight`` (s
+premultiplying W).
 
 Safety beyond the paper, in this order, each counted when it acts:
 1. NaN/Inf guard: a non-finite q̇ holds the last good posture.
@@ -95,6 +97,8 @@ class CCLIK:
         self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation)
                       for d in self.profile.descriptors]
         self.chain = {t.name: self._chain_mask(t.frame_id) for t in self.tasks}
+        self.upstream = {a: {b: bool(np.all(self.chain[a] >= self.chain[b])) for b in self.chain} for a in self.chain}
+        """upstream[a][b]: every joint moving b also moves a (b sits on a's chain, e.g. elbow of a hand)."""
         self.counters = Counters()
         self.reset()
 
@@ -107,7 +111,8 @@ class CCLIK:
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start (again) from q (default: the profile's reference posture)."""
-        self.q = np.array(self.robot.q_reference if q is None else q, dtype=float)
+        q = np.array(self.robot.q_reference if q is None else q, dtype=float)
+        self.q = np.clip(q, self.lo_clamp, self.hi_clamp)
         self.qd = np.zeros(self.model.nv)
         self.prev_grad_h = wt.joint_limit_gradient(self.q[self.ik], self.lo_ik, self.hi_ik)
         self.prev_grad_f: dict[int, np.ndarray] = {}
@@ -157,7 +162,9 @@ class CCLIK:
             self.selected = selected
 
         # Eqs. 1-5: stacked Jacobian, desired velocity, error.
-        tasks = [t for t in self.tasks if t.name in targets]
+        tasks = [t for t in self.tasks if t.name in targets or (selected is not None and t.name in self.latched)]
+        if selected is not None:  # zero priority for descriptors upstream of the selected one
+            tasks = [t for t in tasks if t.name == selected or not self.upstream[selected][t.name]]
         J = jac.task_jacobian(model, data, tasks, self.ik)
         rhs, errors = [], {}
         for t in tasks:
@@ -206,11 +213,11 @@ class CCLIK:
 
         q_new = self.q.copy()
         q_new[self.ik] += qd_ik * dt
-        if head:
+        if head and not held:
             for name, value in head.items():
                 q_new[self.robot.idx_q(name)] = value
         unclamped = q_new.copy()
-        q_new = np.clip(q_new, self.lo_clamp, self.hi_clamp)
+        q_new = np.clip(q_new, np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q))
         clamped = int(np.count_nonzero(q_new != unclamped))
         self.counters.limit_clamps += clamped
 

@@ -1,14 +1,101 @@
-"""Kagami retarget service: wiring to Zenoh (not implemented yet, see issue 3)."""
+"""Kagami retarget service: task frames in, joint references out (CCLIK, paper Sections IV-VI).
+
+Subscribes ``sync/frame`` (TaskFrame); for every frame publishes ``retarget/reference``
+(JointReference, origin = the frame's trace), holding the last posture when the frame is invalid,
+stale or in the wrong coordinate frame; publishes ``retarget/status`` (RetargetStatus: nearest
+self-collision pair, active weights, safety counters) at a low rate.
+"""
 
 from __future__ import annotations
 
 import sys
+import threading
+import time
+from dataclasses import dataclass, replace
 
-from kagami.runtime.service import not_implemented
+import numpy as np
+
+from kagami.protocol import JointReference, RetargetStatus, TaskFrame
+from kagami.runtime.config import opt
+from kagami.runtime.node import Node
+from kagami.runtime.service import run_service
+
+from .model import build_model
+from .profile import load_profile
+from .retargeter import Reference, Retargeter
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    profile: str = opt("", "robot profile: a shipped name (talos, g1, icub) or a profile .toml path "
+                           "(default: the --robot namespace)")
+    human_arm_length: float = opt(0.0, "operator shoulder-to-wrist length in m for the arm scaling (0: profile default)")
+    min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
+    status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
+    stale_ms: float = opt(0.0, "hold task frames older than this, ms (0: the profile's gains.stale_s)")
+
+
+class RetargetService:
+    """Wires a :class:`Retargeter` to the node (the callback thread runs one step per frame)."""
+
+    def __init__(self, node: Node, cfg: RetargetConfig) -> None:
+        self.node = node
+        profile = load_profile(cfg.profile or node.robot)
+        if cfg.stale_ms > 0:
+            profile = replace(profile, gains=replace(profile.gains, stale_s=cfg.stale_ms / 1e3))
+        robot = build_model(profile)
+        lengths = ({name: cfg.human_arm_length for name in profile.scaling.groups}
+                   if cfg.human_arm_length > 0 else None)
+        self.retargeter = Retargeter(robot, human_lengths=lengths, min_confidence=cfg.min_confidence)
+        self.lock = threading.Lock()
+        self.last: Reference | None = None
+        self.reference = node.publisher("retarget/reference", JointReference)
+        self.status = node.publisher("retarget/status", RetargetStatus, express=False)
+        node.add_counters(self.counters)
+        node.subscribe("sync/frame", TaskFrame, self.on_frame)
+        node.rate_loop(cfg.status_hz or profile.gains.status_hz, self.publish_status, name="status")
+        node.log.info("retarget ready", extra={"profile": profile.name, "ik_joints": len(profile.ik_joints),
+                                                "pairs": len(robot.pairs)})
+
+    def counters(self) -> dict[str, int]:
+        with self.lock:
+            return self.retargeter.counters()
+
+    def on_frame(self, frame: TaskFrame) -> None:
+        age_s = max(0.0, (time.monotonic_ns() - frame.header.stamp_ns) * 1e-9)
+        with self.lock:
+            ref = self.retargeter.process(frame, age_s)
+            if ref is None:
+                return
+            self.last = ref
+        self.reference.put(JointReference(header=self.reference.header(origin=frame.header.trace()),
+                                          names=list(ref.names), q=ref.q.tolist(), qd=ref.qd.tolist(),
+                                          qdd=ref.qdd.tolist()))
+
+    def publish_status(self, _tick: int) -> None:
+        with self.lock:
+            ref, counts = self.last, self.retargeter.counters()
+        names: list[str] = []
+        distance = None
+        weights: list[float] = []
+        result = ref.result if ref is not None else None
+        if result is not None:
+            if result.nearest is not None and result.nearest_names is not None:
+                names, distance = list(result.nearest_names), float(result.nearest.distance)
+            weights = np.asarray(result.weights, dtype=float).tolist()
+        weight_names = list(self.retargeter.profile.ik_joints) if weights else []
+        self.status.put(RetargetStatus(header=self.status.header(), nearest_pair=names, nearest_distance=distance,
+                                       weight_names=weight_names, weights=weights,
+                                       limit_clamps=counts["limit_clamps"],
+                                       collision_guard_acts=counts["collision_guard_acts"]))
+
+
+def setup(node: Node, cfg: RetargetConfig) -> RetargetService:
+    return RetargetService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("retarget", "issue 3")
+    return run_service("retarget", RetargetConfig, setup, argv, description=__doc__ or "")
 
 
 if __name__ == "__main__":

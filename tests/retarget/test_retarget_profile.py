@@ -1,0 +1,105 @@
+"""Robot profiles: loading, errors, and the reduced models of three real robots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from kagami.retarget.collision import all_distances
+from kagami.retarget.profile import (ActuatorParams, ProfileError, build_model, list_profiles, load_profile)
+
+PROFILES = Path(__file__).resolve().parents[2] / "services/retarget/kagami/retarget/profiles"
+
+
+def test_shipped_profiles_are_listed():
+    assert {"talos", "g1", "icub"} <= set(list_profiles())
+
+
+def test_unknown_robot_lists_known_ones():
+    with pytest.raises(ProfileError) as err:
+        load_profile("nao")
+    assert "talos" in str(err.value) and "g1" in str(err.value) and "icub" in str(err.value)
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ProfileError, match="does not exist"):
+        load_profile(str(tmp_path / "none.toml"))
+
+
+def test_talos_profile_contents():
+    p = load_profile("talos")
+    assert p.urdf_path.is_file() and p.urdf_path.name == "talos_reduced.urdf"
+    assert p.srdf_path is not None and p.srdf_path.is_file()
+    assert any((d / "example-robot-data").is_dir() for d in p.package_dirs)
+    assert p.base == "fixed"
+    assert len(p.ik_joints) == 16  # torso 2 + 2 x 7 arms
+    assert p.head_joints.pan == "head_2_joint" and p.head_joints.tilt == "head_1_joint"
+    assert set(p.hands) == {"left", "right"}
+    assert p.hands["left"].at(0.0) == (0.0,) and p.hands["left"].at(1.0) == (-1.0,)
+    assert set(p.locked_joints) == {f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7)}
+    # actuators: group defaults resolved per joint, per-joint overrides applied
+    assert p.actuators["arm_left_6_joint"] == ActuatorParams(40.0, 1.0, 7.0)
+    assert p.actuators["arm_left_2_joint"].torque_limit == 22.0
+    assert p.actuators["arm_left_1_joint"].torque_limit == 45.0
+    assert set(p.actuators) == set(p.active_joints)
+    # velocity limits: URDF value, capped by velocity_max
+    assert p.velocity_limits["arm_left_5_joint"] == pytest.approx(1.95)
+    assert p.velocity_limits["torso_1_joint"] == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub"])
+def test_reduced_model_of_each_robot(name):
+    p = load_profile(name)
+    rm = build_model(p)
+    assert [rm.model.names[j] for j in range(1, rm.model.njoints)] == sorted(
+        p.active_joints, key=lambda j: rm.model.getJointId(j))
+    assert set(rm.model.names[1:]) == set(p.active_joints)
+    assert rm.model.nq == len(p.active_joints)
+    assert np.all(rm.q_reference >= rm.lower) and np.all(rm.q_reference <= rm.upper)
+    for d in p.descriptors:
+        rm.frame_id(d.frame)
+        rm.frame_id(d.robot_anchor)
+    assert len(rm.pairs) > 50
+    # hulls, not raw meshes, in the loop
+    import coal
+    assert not any(isinstance(o.geometry, coal.BVHModelBase) for o in rm.collision_model.geometryObjects)
+    # every kept pair is clear of the safety margin at the reference posture
+    assert all_distances(rm, rm.q_reference).min() > p.collision.safety_margin
+
+
+def test_robots_without_head_joints():
+    for name in ("g1", "icub"):
+        assert load_profile(name).head_joints.joints == ()
+
+
+def test_legs_locked_at_standing_posture():
+    p = load_profile("talos")
+    rm = build_model(p)
+    data = rm.model.createData()
+    pin.framesForwardKinematics(rm.model, data, rm.q_reference)
+    sole = data.oMf[rm.frame_id("left_sole_link")].translation
+    # half-sitting: knees bent, soles about 1.02 m under the base (SRDF root height 1.01927)
+    assert sole[2] == pytest.approx(-1.019, abs=0.01)
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_profile_from_path_and_validation(tmp_path):
+    base = (PROFILES / "talos.toml").read_text()
+    p = load_profile(_write(tmp_path, base.replace('name = "talos"', 'name = "mytalos"')))
+    assert p.name == "mytalos"
+    with pytest.raises(ProfileError, match="not in talos_reduced.urdf"):
+        load_profile(_write(tmp_path, base.replace('"torso_1_joint", "torso_2_joint",', '"torso_9_joint",')))
+    with pytest.raises(ProfileError, match="unknown scaling group"):
+        load_profile(_write(tmp_path, base.replace('scale = "left_arm"', 'scale = "nope"', 1)))
+    with pytest.raises(ProfileError, match="invalid TOML"):
+        load_profile(_write(tmp_path, base + "\n[[["))
+    with pytest.raises(ProfileError, match="unknown gains"):
+        load_profile(_write(tmp_path, base.replace("[gains]", "[gains]\nlamda = 1.0")))
