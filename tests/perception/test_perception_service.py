@@ -11,7 +11,7 @@ import pytest
 
 from kagami.perception import bvh
 from kagami.protocol import BodyKeypoints, HeadPose, ServiceHealth, SourceControl
-from kagami.runtime.harness import shared_data
+from kagami.runtime.harness import REPO_ROOT as REPO, shared_data
 
 RIGHT_WRIST, RIGHT_SHOULDER = bvh.DESCRIPTORS.index("right_wrist"), bvh.DESCRIPTORS.index("right_shoulder")
 
@@ -194,3 +194,17 @@ def test_headpose_cli_prints_csv_and_bench_line(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "kagami.cli", "headpose", str(tmp_path / "none.mp4")],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "does not exist" in bad.stderr
+
+
+def test_readme_external_publisher_example_is_valid_body_keypoints(bus):
+    example = REPO / "services" / "perception" / "examples" / "publish_keypoints.py"
+    body = bus.collect("human/keypoints", BodyKeypoints)
+    proc = subprocess.Popen([sys.executable, str(example), "--connect", bus.endpoint, "--robot", bus.robot,
+                             "--seconds", "3"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        msgs = body.wait_count(10, timeout=20)  # decoded and validated by the bus
+        assert msgs[-1].names == list(bvh.DESCRIPTORS) and msgs[-1].frame == "human"
+        assert bus.node.metrics.get("decode_errors") == 0
+    finally:
+        proc.kill()
+        proc.wait(10)

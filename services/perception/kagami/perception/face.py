@@ -5,8 +5,9 @@ the demonstrator's head rotates along the pan and tilt axes". This module gives 
 box, frame after frame, for ONE person:
 
 * Acquisition: the frontal-face Haar cascade shipped with opencv-python-headless 4.x
-  (``cv2.data.haarcascades``) runs on the whole frame, downscaled to ``detect_width`` pixels;
-  the largest face (the nearest person) is taken.
+  (``cv2.data.haarcascades``) runs on the whole frame, downscaled to ``detect_width`` pixels
+  (faces from ``min_face_px`` at that width, i.e. 48 px in a 640-pixel frame by default, with a
+  coarse scale step ``acquire_scale_factor``); the largest face (the nearest person) is taken.
 * Tracking: later frames search only a window around the current box (``roi_margin`` box widths
   on each side) at a few scales near the current size, which is fast and keeps the same person
   when several faces are visible. A detection further than ``gate`` box widths from the current
@@ -66,6 +67,7 @@ class TrackerConfig:
     cascade: str = "haarcascade_frontalface_default.xml"
     detect_width: int = 320
     scale_factor: float = 1.1
+    acquire_scale_factor: float = 1.2
     min_neighbors: int = 4
     min_face_px: int = 24
     roi_margin: float = 0.8
@@ -80,8 +82,8 @@ class TrackerConfig:
             raise ValueError(f"smoothing must be in (0, 1], got {self.smoothing}")
         if self.detect_width < 32 or self.min_face_px < 12 or self.roi_face_px < 24:
             raise ValueError("detect_width >= 32, min_face_px >= 12, roi_face_px >= 24 required")
-        if not (self.scale_factor > 1.0 and self.min_neighbors >= 0):
-            raise ValueError("scale_factor must be > 1 and min_neighbors >= 0")
+        if not (self.scale_factor > 1.0 and self.acquire_scale_factor > 1.0 and self.min_neighbors >= 0):
+            raise ValueError("scale factors must be > 1 and min_neighbors >= 0")
         if not (0 <= self.hold_frames <= self.lose_frames):
             raise ValueError("need 0 <= hold_frames <= lose_frames")
 
@@ -110,7 +112,7 @@ def detect_faces(cascade: cv2.CascadeClassifier, gray: np.ndarray, cfg: TrackerC
     """Every face in the whole frame (full-frame pixels), largest first."""
     s = min(1.0, cfg.detect_width / gray.shape[1])
     small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1.0 else gray
-    found = cascade.detectMultiScale(small, cfg.scale_factor, cfg.min_neighbors,
+    found = cascade.detectMultiScale(small, cfg.acquire_scale_factor, cfg.min_neighbors,
                                      minSize=(cfg.min_face_px, cfg.min_face_px))
     boxes = [Box(float(x), float(y), float(w), float(h)).scaled(1.0 / s) for (x, y, w, h) in found]
     return sorted(boxes, key=lambda b: -b.w * b.h)
