@@ -59,12 +59,21 @@ def test_self_collision_pairs_match_retargets_model(profile, sim):
     theirs = {frozenset((p.link_a, p.link_b)) for p in rm.pairs}
     ours = {frozenset(p) for p in sim.self_pairs}
     assert ours == theirs
-    assert sim.model.npair >= len(ours)
-    # robot geoms do not collide with each other by contype/conaffinity, only through these pairs
-    robot_geoms = [g for g in range(sim.model.ngeom) if sim.model.geom_bodyid[g] in sim.robot_bodies]
-    for g in robot_geoms:
-        ct, ca = sim.model.geom_contype[g], sim.model.geom_conaffinity[g]
-        assert not (ct & ca)
+    assert sim.model.npair == 0
+    # the pairs MuJoCo can collide are exactly these: every other link pair is excluded
+    m = sim.model
+    excluded = {frozenset((m.body(int(s >> 16)).name, m.body(int(s & 0xFFFF)).name)) for s in m.exclude_signature}
+    links = sorted({m.body(int(m.geom_bodyid[g])).name for g in range(m.ngeom)})
+    for i, a in enumerate(links):
+        for b in links[i + 1:]:
+            ia, ib = m.body(a).id, m.body(b).id
+            parent_child = m.body_parentid[ia] == ib or m.body_parentid[ib] == ia
+            collides = not parent_child and frozenset((a, b)) not in excluded
+            assert collides == (frozenset((a, b)) in ours), (a, b)
+    nos = build_model(profile, self_collision=False)
+    assert nos.self_pairs == () and nos.model.nexclude == 0
+    for g in range(nos.model.ngeom):
+        assert not (nos.model.geom_contype[g] & nos.model.geom_conaffinity[g])
 
 
 def _pin_setup(profile):
@@ -109,7 +118,7 @@ def test_scene_adds_objects_that_rest_on_the_table(profile):
         bid = sim.model.body(o).id
         assert bid not in sim.robot_bodies
         assert abs(data.xpos[bid][2] - z0[o]) < 0.01  # settled on the table, did not fall through
-    assert sim.model.npair == len(sim.self_pairs)  # scene contacts come from the filter, not pairs
+    assert set(sim.self_pairs) == set(build_model(profile).self_pairs)  # the scene adds no robot pairs
 
 
 def test_invalid_timestep_is_rejected(profile):

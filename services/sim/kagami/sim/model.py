@@ -11,10 +11,11 @@ with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
    z up); locked joints removed and their bodies welded at the locked angle (as Pinocchio's
    reduced model does); joints neither active nor locked are locked at 0;
 3. one ``general`` actuator per active joint realising :mod:`kagami.sim.actuator`;
-4. collision filtering: robot geoms never collide with each other by contype/conaffinity; the
-   profile's self-collision pairs (every pair of links with geometry that can move relative to
-   each other, minus the SRDF's and the profile's disabled pairs) are explicit contact pairs;
-   pairs already touching at the reference posture are dropped (listed in ``dropped_pairs``);
+4. collision filtering: the profile's self-collision pairs (every pair of links with geometry that
+   can move relative to each other, minus the SRDF's and the profile's disabled pairs, as
+   retargeting selects them) collide through MuJoCo's broad phase; every other link pair gets an
+   ``exclude``; pairs already touching at the reference posture are excluded too (listed in
+   ``dropped_pairs``);
 5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`).
 
 Passive joint properties of the URDF (``<dynamics damping friction>``) belong to the "physical
@@ -36,7 +37,8 @@ import numpy as np
 from .actuator import PositionControlUnit, from_params, mujoco_gain_bias
 
 ROBOT_CONTYPE = 2
-"""Robot geoms: contype bit 2, conaffinity bit 1 -> never collide with each other by filter."""
+"""Robot geoms: contype bit 2, conaffinity bit 1 (plus bit 2 when self-collision is on: robot links
+then collide through the filter, and every link pair that is not checked gets an ``exclude``)."""
 ROBOT_CONAFFINITY = 1
 
 
@@ -309,17 +311,17 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     robot_links = [b for b in _body_names_with_geoms(spec) if b in robot_names]
     pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []
 
-    # explicit pairs, then drop those already touching at the reference posture
-    def add_pairs(selected: Sequence[tuple[str, str]]) -> None:
-        for a, b in selected:
-            for ga in link_geoms.get(a, []):
-                for gb in link_geoms.get(b, []):
-                    pair = spec.add_pair()
-                    pair.geomname1 = ga
-                    pair.geomname2 = gb
-                    pair.name = f"{ga}|{gb}"
-
-    add_pairs(pairs)
+    # robot-robot contacts through the filter, minus an exclude for every pair not checked; then
+    # exclude the checked pairs already touching at the reference posture
+    allowed = {frozenset(p) for p in pairs}
+    if pairs:
+        for link in link_geoms:
+            for name in link_geoms[link]:
+                spec.geom(name).conaffinity = ROBOT_CONAFFINITY | ROBOT_CONTYPE
+        for i, a in enumerate(robot_links):
+            for b in robot_links[i + 1:]:
+                if frozenset((a, b)) not in allowed:
+                    spec.add_exclude(bodyname1=a, bodyname2=b)
     model = spec.compile()
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in joints], dtype=int)
     reference = _reference(profile, model, joints)
@@ -328,11 +330,9 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     mujoco.mj_forward(model, data)
     touching = _touching_pairs(model, data)
     dropped = [p for p in pairs if frozenset(p) in touching]
+    for a, b in dropped:
+        spec.add_exclude(bodyname1=a, bodyname2=b)
     if dropped:
-        for p in list(spec.pairs):
-            a, b = p.name.split("|")
-            if frozenset((a.split("/")[0], b.split("/")[0])) in {frozenset(d) for d in dropped}:
-                spec.delete(p)
         model = spec.compile()
     return _finish(profile, model, joints, unit, reference, robot_names, objects,
                    tuple(p for p in pairs if p not in dropped), tuple(dropped))

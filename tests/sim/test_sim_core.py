@@ -1,0 +1,184 @@
+"""Pure core of the sim: command validation and watchdog, wrench schedule, pacing, contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kagami.retarget.profile import load_profile
+from kagami.sim.command import CommandError, CommandState, closure_of, hand_targets, validate_command
+from kagami.sim.contacts import object_poses, robot_contacts
+from kagami.sim.model import build_model
+from kagami.sim.pacing import Pacer, RealTimeFactor
+from kagami.sim.physics import Simulator
+from kagami.sim.wrench import WrenchSchedule
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return build_model(load_profile("talos"))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_model(load_profile("talos"), scene=True)
+
+
+# ---------------------------------------------------------------- commands
+
+def test_command_validation_clamps_and_rejects(sim):
+    i = sim.index("arm_left_4_joint")
+    t = validate_command(sim, ["arm_left_4_joint"], [5.0], [100.0])
+    assert t.index.tolist() == [i]
+    assert t.position[0] == sim.upper[i] and t.velocity[0] == sim.velocity_limit[i]
+    assert t.clamped == 2
+    ok = validate_command(sim, ["arm_left_4_joint"], [-0.3])
+    assert ok.clamped == 0 and ok.velocity[0] == 0.0
+    for bad in ((["nope"], [0.0], None), (["arm_left_4_joint"], [float("nan")], None),
+                (["arm_left_4_joint"], [0.0], [float("inf")]), (["arm_left_4_joint", "arm_left_4_joint"], [0, 0], None),
+                (["arm_left_4_joint"], [0.0, 1.0], None)):
+        with pytest.raises(CommandError):
+            validate_command(sim, *bad)
+
+
+def test_watchdog_holds_the_measured_position_after_the_timeout(sim):
+    state = CommandState(sim, timeout_s=0.2)
+    np.testing.assert_array_equal(state.position, sim.reference)
+    i = sim.index("arm_left_4_joint")
+    g = sim.hands["left"].index[0]
+    state.apply(hand_targets(sim, "left", 1.0), joint_command=False)
+    state.apply(validate_command(sim, ["arm_left_4_joint"], [-1.0], [-0.5]), 10.0)
+    q = sim.reference.copy()
+    q[i] = -0.8
+    q[g] = -0.4  # gripper blocked by an object
+    assert not state.check(10.1, q)
+    assert state.position[i] == -1.0 and state.velocity[i] == -0.5
+    assert state.check(10.25, q)
+    assert state.position[i] == -0.8 and state.velocity[i] == 0.0  # held where it is, at rest
+    assert state.position[g] == sim.hands["left"].closed[0]  # hands keep squeezing
+    assert state.timeouts == 1
+    q[i] = -0.7
+    assert state.check(11.0, q) and state.position[i] == -0.8  # latched: does not follow
+    state.apply(validate_command(sim, ["arm_left_4_joint"], [-0.2]), 11.1)
+    assert not state.check(11.2, q) and state.position[i] == -0.2
+    assert state.timeouts == 1
+    with pytest.raises(ValueError):
+        CommandState(sim, 0.0)
+
+
+def test_never_commanded_joints_are_not_affected_by_the_watchdog(sim):
+    state = CommandState(sim, timeout_s=0.1)
+    assert not state.check(100.0, np.zeros(len(sim.joints)))  # no command yet: nothing to time out
+    np.testing.assert_array_equal(state.position, sim.reference)
+
+
+def test_hand_targets(sim):
+    both = hand_targets(sim, "both", 1.0)
+    assert len(both.index) == 2 and np.allclose(both.position, -1.0)
+    half = hand_targets(sim, "right", closure_of("open", 0.5))
+    assert half.position[0] == pytest.approx(-0.5)
+    assert closure_of("close", None) == 1.0 and closure_of("open", None) == 0.0
+    with pytest.raises(CommandError):
+        hand_targets(sim, "middle", 1.0)
+
+
+# ---------------------------------------------------------------- pushes
+
+def test_wrench_schedule_switches_on_and_off_and_caps():
+    w = WrenchSchedule(nbody=5, max_force=100.0)
+    w.add("a", 2, np.array([10.0, 0, 0]), np.zeros(3), start=1.0, duration=0.5)
+    w.add("a", 2, np.array([0, 5.0, 0]), np.array([0, 0, 1.0]), start=1.2, duration=0.5)
+    w.add("b", 3, np.array([0, 0, 1000.0]), np.zeros(3), start=1.0, duration=0.1)
+    assert w.capped == 1
+    assert w.next_change(0.0) == 1.0 and w.next_change(1.0) == pytest.approx(1.1)
+    assert np.allclose(w.xfrc(1.05)[3, :3], [0, 0, 100.0])
+    assert np.allclose(w.xfrc(1.3)[2], [10, 5, 0, 0, 0, 1])
+    assert np.allclose(w.xfrc(1.6)[2], [0, 5, 0, 0, 0, 1])
+    assert not w.xfrc(2.0).any() and not w.active(2.0)
+    assert w.next_change(2.0) == float("inf")
+    with pytest.raises(ValueError):
+        w.add("c", 7, np.zeros(3), np.zeros(3), 0.0, 1.0)
+
+
+def test_push_lasts_its_duration_in_simulated_time(sim):
+    s = Simulator(sim)
+    s.set_targets(sim.reference, np.zeros(len(sim.joints)))
+    body = sim.body_id("arm_left_7_link")
+    s.push("arm_left_7_link", np.array([30.0, 0, 0]), np.zeros(3), duration=0.0105)
+    s.advance(5)
+    assert s.data.xfrc_applied[body, 0] == 30.0 and s.applied() == ["arm_left_7_link"]
+    s.advance(5)
+    assert s.data.xfrc_applied[body, 0] == 30.0
+    s.advance(1)
+    assert s.data.xfrc_applied[body, 0] == 0.0 and s.applied() == []
+    with pytest.raises(KeyError):
+        s.push("no_such_link", np.zeros(3), np.zeros(3), 1.0)
+
+
+# ---------------------------------------------------------------- pacing
+
+def test_pacer_follows_wall_time_times_speed():
+    p = Pacer(dt=0.001, speed=2.0)
+    assert p.steps_due(100.0, 0.0) == 0
+    assert p.steps_due(100.005, 0.0) == 10
+    assert p.steps_due(100.010, 0.010) == 10
+    # far behind (overload): at most max_lag of simulated time, counted
+    assert p.steps_due(105.0, 0.020) == 100 and p.lag_drops == 1
+    assert p.steps_due(105.005, 0.120) == 10
+    with pytest.raises(ValueError):
+        Pacer(dt=0.001, speed=0.0).steps_due(0.0, 0.0)
+    with pytest.raises(ValueError):
+        Pacer(dt=0.001, speed=-1.0)
+
+
+def test_real_time_factor():
+    r = RealTimeFactor(window_s=1.0)
+    assert r.value() == 0.0
+    for k in range(30):
+        r.add(k * 0.1, k * 0.3)
+    assert r.value() == pytest.approx(3.0)
+
+
+# ---------------------------------------------------------------- contacts
+
+def test_contact_force_on_the_robot_points_away_from_the_obstacle(scene):
+    s = Simulator(scene)
+    s.set_targets(scene.reference, np.zeros(len(scene.joints)))
+    s.advance(500)
+    assert robot_contacts(scene, s.data) == []  # the reference posture touches nothing
+    s.push("gripper_left_base_link", np.array([150.0, 0, 0]), np.zeros(3), duration=1.0)
+    s.advance(800)
+    contacts = [c for c in robot_contacts(scene, s.data) if c.other == "table"]
+    assert contacts and all(c.body in {scene.model.body(b).name for b in scene.robot_bodies} for c in contacts)
+    total = np.sum([c.force for c in contacts], axis=0)
+    assert total[0] < -5.0  # the table edge pushes the hand back
+    assert all(0.2 < c.position[0] < 0.3 for c in contacts)  # at the table's front edge (x = 0.25)
+
+
+def test_object_poses_are_unit_quaternions_on_the_table(scene):
+    s = Simulator(scene)
+    s.advance(200)
+    poses = object_poses(scene, s.data)
+    assert [p.name for p in poses] == ["cube", "can", "ball"]
+    for p in poses:
+        assert np.linalg.norm(p.quaternion) == pytest.approx(1.0)
+        assert 0.25 < p.position[0] < 0.65
+
+
+def test_self_collision_stops_the_hand_at_the_torso(sim):
+    s = Simulator(sim)
+    q = sim.reference.copy()
+    for name, value in (("arm_left_1_joint", -0.24), ("arm_left_2_joint", 0.78), ("arm_left_3_joint", -2.24),
+                        ("arm_left_4_joint", -2.32)):
+        q[sim.index(name)] = value
+    s.set_targets(q, np.zeros(len(sim.joints)))
+    s.advance(2000)
+    robot = {sim.model.body(b).name for b in sim.robot_bodies}
+    selfc = [c for c in robot_contacts(sim, s.data) if c.other in robot]
+    assert any("torso" in c.other or "torso" in c.body for c in selfc)
+    assert np.max(np.abs(s.state()[0] - q)) > 0.05  # blocked: the commanded posture is not reached
+    free = build_model(load_profile("talos"), self_collision=False)
+    f = Simulator(free)
+    f.set_targets(q, np.zeros(len(free.joints)))
+    f.advance(2000)
+    assert robot_contacts(free, f.data) == []
