@@ -143,6 +143,9 @@ def test_stale_or_out_of_order_control_is_ignored(bus, start_service):
     (["--body", "bvh:{garbage}"], "MOTION"),
     (["--head", "video:{garbage}"], "cannot read video"),
     (["--noise-m", "-1"], "noise_m"),
+    (["--head", "camera:97"], "cannot open camera 97"),
+    (["--pan-sign", "2"], "pan_sign"),
+    (["wobble"], "unknown source word"),
 ])
 def test_bad_source_gives_clear_error_and_exit_code_2(bus, start_service, tmp_path, args, needle):
     garbage = tmp_path / "garbage.bin"

@@ -95,3 +95,14 @@ def test_synthetic_body_descriptor_order():
     assert pts.shape == (len(bvh.DESCRIPTORS), 3)
     with pytest.raises(ValueError):
         synthetic_body("moonwalk")
+
+
+def test_positional_source_words_become_flags():
+    from kagami.perception.service import expand_positional
+
+    assert expand_positional(["--robot", "r", "bvh", "a.bvh", "video", "v.mp4", "--fps", "60"]) == [
+        "--robot", "r", "--fps", "60", "--body", "bvh:a.bvh", "--head", "video:v.mp4"]
+    assert expand_positional(["camera", "0", "--help"]) == ["--help", "--head", "camera:0"]
+    assert expand_positional(["synthetic"]) == ["--body", "synthetic", "--head", "synthetic"]
+    with pytest.raises(ValueError, match="unknown source word"):
+        expand_positional(["kinect"])

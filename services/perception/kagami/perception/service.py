@@ -8,7 +8,7 @@ independently:
   --body synthetic | bvh:FILE | none
   --head synthetic | video:FILE | camera:INDEX | none
 
-Leading positional words are a shorthand: ``bvh FILE`` sets the body source, ``video FILE`` and
+Positional words are a shorthand: ``bvh FILE`` sets the body source, ``video FILE`` and
 ``camera INDEX`` the head source, ``synthetic`` both (e.g. ``python -m kagami.perception bvh
 clip.bvh --fps 60``).
 """
@@ -236,23 +236,31 @@ def setup(node: Node, cfg: PerceptionConfig) -> Perception:
 
 
 def expand_positional(argv: list[str]) -> list[str]:
-    """``bvh FILE`` / ``video FILE`` / ``camera INDEX`` / ``synthetic`` leading words -> flags."""
+    """Source words (``bvh FILE``, ``video FILE``, ``camera INDEX``, ``synthetic``) -> flags.
+
+    Every option of the service takes one value, so a word that is neither an option nor an
+    option's value is a source word, wherever it stands.
+    """
     out: list[str] = []
+    words: list[str] = []
     i = 0
-    while i < len(argv) and not argv[i].startswith("-"):
-        word = argv[i]
-        if word == "synthetic":
-            out += ["--body", "synthetic", "--head", "synthetic"]
+    while i < len(argv):
+        tok = argv[i]
+        if tok.startswith("-"):
+            takes_value = tok not in ("-h", "--help") and "=" not in tok
+            out += argv[i:i + 2] if takes_value else [tok]
+            i += 2 if takes_value else 1
+            continue
+        if tok == "synthetic":
+            words += ["--body", "synthetic", "--head", "synthetic"]
             i += 1
-            continue
-        if word in ("bvh", "video", "camera") and i + 1 < len(argv):
-            flag = "--body" if word == "bvh" else "--head"
-            out += [flag, f"{word}:{argv[i + 1]}"]
+        elif tok in ("bvh", "video", "camera") and i + 1 < len(argv):
+            words += ["--body" if tok == "bvh" else "--head", f"{tok}:{argv[i + 1]}"]
             i += 2
-            continue
-        raise ValueError(f"unknown source word {word!r} "
-                         "(use: bvh FILE | video FILE | camera INDEX | synthetic, or --body/--head)")
-    return out + argv[i:]
+        else:
+            raise ValueError(f"unknown source word {tok!r} "
+                             "(use: bvh FILE | video FILE | camera INDEX | synthetic, or --body/--head)")
+    return out + words
 
 
 def main(argv: list[str] | None = None) -> int:

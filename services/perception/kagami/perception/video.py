@@ -96,7 +96,8 @@ class VideoFile:
 class Camera:
     """A webcam read by a background thread; :meth:`latest` returns the newest frame."""
 
-    def __init__(self, index: int, width: int = 640, height: int = 480, open_timeout_s: float = 5.0) -> None:
+    def __init__(self, index: int | str, width: int = 640, height: int = 480, open_timeout_s: float = 5.0) -> None:
+        """``index``: a device number, or any capture URL/path OpenCV opens (a stream, a file)."""
         self.index = index
         self._cap = cv2.VideoCapture(index)
         if not self._cap.isOpened():
