@@ -34,8 +34,10 @@ def test_resolve_clip_stays_inside_the_clip_directory(tmp_path):
     (tmp_path.parent / "outside.bvh").write_text("x")
     assert resolve_clip("sub/a.bvh", tmp_path) == ((tmp_path / "sub" / "a.bvh").resolve(), None)
     assert resolve_clip("sub/a.bvh@60", tmp_path)[1] == 60.0
+    assert resolve_clip(f"{tmp_path / 'sub' / 'a.bvh'}@30", tmp_path) == ((tmp_path / "sub" / "a.bvh").resolve(), 30.0)
     assert list_clips(tmp_path) == ["sub/a.bvh"]
-    for bad, needle in [("../outside.bvh", "inside"), (str(tmp_path / "sub" / "a.bvh"), "inside"),
+    for bad, needle in [("../outside.bvh", "inside"), (str(tmp_path.parent / "outside.bvh"), "inside"),
+                        ("sub/../../outside.bvh", "inside"),
                         ("sub/a.txt", ".bvh"), ("sub/a.bvh@fast", "fps"), ("sub/a.bvh@-3", "positive")]:
         with pytest.raises(ValueError, match=needle):
             resolve_clip(bad, tmp_path)

@@ -118,12 +118,13 @@ def bvh_body(path: str | Path, *, fps: float | None = None, loop: bool = True,
 def resolve_clip(item: str, clip_dir: str | Path | None) -> tuple[Path, float | None]:
     """A console clip request ``NAME[@FPS]`` -> (file under ``clip_dir``, fps override).
 
-    Only ``.bvh`` files inside ``clip_dir`` are accepted (no absolute paths, no ``..``): the
-    request comes from the network.
+    ``NAME`` is a path relative to ``clip_dir`` (or an absolute path inside it). Only ``.bvh``
+    files inside ``clip_dir`` are accepted (no ``..``, nothing outside): the request comes from
+    the network.
     """
     if not clip_dir:
         raise ValueError("no clip directory configured (--clip-dir): BVH clips cannot be chosen remotely")
-    name, _, fps_text = item.strip().partition("@")
+    name, _, fps_text = item.strip().rpartition("@") if "@" in item else (item.strip(), "", "")
     fps: float | None = None
     if fps_text:
         try:
@@ -135,14 +136,14 @@ def resolve_clip(item: str, clip_dir: str | Path | None) -> tuple[Path, float | 
     if not name or not name.endswith(".bvh"):
         raise ValueError(f"clip request {item!r} must name a .bvh file")
     rel = Path(name)
-    if rel.is_absolute() or ".." in rel.parts:
-        raise ValueError(f"clip request {item!r} must be a path inside the clip directory")
     root = Path(clip_dir).resolve()
-    path = (root / rel).resolve()
+    if ".." in rel.parts:
+        raise ValueError(f"clip request {item!r} must be a path inside the clip directory {root}")
+    path = (root / rel).resolve()  # an absolute ``rel`` replaces root: checked below
     if root not in path.parents:
-        raise ValueError(f"clip request {item!r} leaves the clip directory")
+        raise ValueError(f"clip request {item!r} must be a path inside the clip directory {root}")
     if not path.is_file():
-        raise FileNotFoundError(f"clip {name!r} not found in the clip directory")
+        raise FileNotFoundError(f"clip {name!r} not found in the clip directory {root}")
     return path, fps
 
 
