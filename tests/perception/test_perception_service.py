@@ -156,14 +156,18 @@ def test_bad_source_gives_clear_error_and_exit_code_2(bus, start_service, tmp_pa
     assert needle in proc.output()
 
 
-def make_video(path, frames: int = 60, fps: float = 20.0, dx_per_frame: float = 1.5) -> None:
+def make_video(path, frames: int = 60, fps: float = 20.0, dx_per_frame: float = 1.5, blank_after: int = 0) -> None:
+    """A real photograph drifting right; gray frames (no face) from ``blank_after`` on, if set."""
     cv2 = pytest.importorskip("cv2")
     img = cv2.imread(str(shared_data("faces", "skimage_astronaut.png")))
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (640, 480))
     assert out.isOpened()
     for k in range(frames):
         M = np.float32([[1, 0, 64 + dx_per_frame * k], [0, 1, -16]])
-        out.write(cv2.warpAffine(img, M, (640, 480), borderMode=cv2.BORDER_REPLICATE))
+        frame = cv2.warpAffine(img, M, (640, 480), borderMode=cv2.BORDER_REPLICATE)
+        if blank_after and k >= blank_after:
+            frame[:] = 110
+        out.write(frame)
     out.release()
 
 
@@ -179,6 +183,19 @@ def test_video_head_source_tracks_the_face_at_20hz(bus, start_service, tmp_path)
     assert all(m.tracked for m in msgs)
     assert msgs[-1].pan > 0.05  # the face moved right: pan > 0 (operator's left)
     assert abs(msgs[-1].tilt) < 0.02
+
+
+def test_face_leaving_the_video_is_reported_lost_and_health_degraded(bus, start_service, tmp_path):
+    video = tmp_path / "leave.avi"
+    make_video(video, frames=200, blank_after=30)  # 1.5 s with a face, then 8.5 s without
+    head = bus.collect("human/head", HeadPose)
+    start_service("perception", "--body", "none", "--head", f"video:{video}")
+    lost = head.wait_for(lambda m: not m.tracked, timeout=20)
+    tracked = [m for m in head.messages if m.tracked]
+    assert tracked and tracked[-1].pan > 0.0
+    assert (lost.pan, lost.tilt) == (tracked[-1].pan, tracked[-1].tilt)  # repeated, not made up
+    hl = health(bus, pred=lambda x: x.state == "degraded", timeout=15)
+    assert "face lost" in hl.message and hl.counters["head_untracked"] > 0
 
 
 def test_headpose_cli_prints_csv_and_bench_line(tmp_path):

@@ -24,7 +24,7 @@ Imports cv2 (not Zenoh): a pure image-in, box-out core.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -211,7 +211,3 @@ class FaceTracker:
             self.lost_frames += 1
         return FaceObservation(self.box, tracked, detected, self.missed, self.acquisitions)
 
-
-def with_overrides(cfg: TrackerConfig, **kw: object) -> TrackerConfig:
-    """A copy of ``cfg`` with the given fields replaced (None values are ignored)."""
-    return replace(cfg, **{k: v for k, v in kw.items() if v is not None})
