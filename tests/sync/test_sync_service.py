@@ -154,8 +154,8 @@ def test_silent_stream_is_marked_invalid_and_recovers(bus, sync) -> None:
         assert f.head_valid and f.descriptors == []
         # it took about the body timeout (0.5 s) plus the target delay, not much more
         assert (f.header.stamp_ns - t_silent) / 1e9 < 2.0
-        h = health.wait_for(lambda m: m.state == "degraded" and "keypoints" in m.message, timeout=10)
-        assert "head" not in h.message
+        health.wait_for(lambda m: m.header.stamp_ns > t_silent and m.state == "degraded"
+                        and m.message.startswith("no recent keypoints:"), timeout=10)
         t_back = time.monotonic_ns()
         feeder.body_on.set()
         frames.wait_for(lambda f: f.body_valid and f.header.stamp_ns > t_back, timeout=10)
