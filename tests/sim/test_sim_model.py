@@ -6,12 +6,23 @@ matrix and gravity torques must agree (same URDF, same locked legs, same base).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import mujoco
 import numpy as np
 import pytest
 
 from kagami.retarget.profile import load_profile
 from kagami.sim.model import build_model
+
+
+@lru_cache(maxsize=None)
+def _models(robot: str):
+    """(profile, sim model without passive joint effects, retarget's Pinocchio model), built once."""
+    from kagami.retarget.model import build_model as build_pinocchio
+
+    profile = load_profile(robot)
+    return profile, build_model(profile, passive=False), build_pinocchio(profile)
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +63,9 @@ def test_every_urdf_link_is_a_body_and_the_base_is_welded(sim):
     assert m.body("base_link").parentid[0] == 0 and m.body("base_link").jntnum[0] == 0
 
 
-def test_self_collision_pairs_match_retargets_model(profile, sim):
-    from kagami.retarget.model import build_model as build_pinocchio
-
-    rm = build_pinocchio(profile)
+@pytest.mark.parametrize("robot", ["talos", "icub", "g1"])
+def test_self_collision_pairs_match_retargets_model(robot):
+    profile, sim, rm = _models(robot)
     theirs = {frozenset((p.link_a, p.link_b)) for p in rm.pairs}
     ours = {frozenset(p) for p in sim.self_pairs}
     assert ours == theirs
@@ -70,25 +80,19 @@ def test_self_collision_pairs_match_retargets_model(profile, sim):
             parent_child = m.body_parentid[ia] == ib or m.body_parentid[ib] == ia
             collides = not parent_child and frozenset((a, b)) not in excluded
             assert collides == (frozenset((a, b)) in ours), (a, b)
+    if robot != "talos":
+        return
     nos = build_model(profile, self_collision=False)
     assert nos.self_pairs == () and nos.model.nexclude == 0
     for g in range(nos.model.ngeom):
         assert not (nos.model.geom_contype[g] & nos.model.geom_conaffinity[g])
 
 
-def _pin_setup(profile):
+@pytest.mark.parametrize("robot,seed", [("talos", 0), ("talos", 1), ("icub", 0), ("g1", 0)])
+def test_mass_matrix_and_gravity_match_pinocchio(robot, seed):
     import pinocchio as pin
 
-    from kagami.retarget.model import build_model as build_pinocchio
-
-    rm = build_pinocchio(profile)
-    return pin, rm
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_mass_matrix_and_gravity_match_pinocchio(profile, seed):
-    sim = build_model(profile, passive=False)
-    pin, rm = _pin_setup(profile)
+    profile, sim, rm = _models(robot)
     rng = np.random.default_rng(seed)
     q = rng.uniform(np.maximum(sim.lower, -1.5), np.minimum(sim.upper, 1.5))
     data = mujoco.MjData(sim.model)

@@ -14,8 +14,8 @@ with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
 4. collision filtering: the profile's self-collision pairs (every pair of links with geometry that
    can move relative to each other, minus the SRDF's and the profile's disabled pairs, as
    retargeting selects them) collide through MuJoCo's broad phase; every other link pair gets an
-   ``exclude``; pairs already touching at the reference posture are excluded too (listed in
-   ``dropped_pairs``);
+   ``exclude``; pairs already within the profile's safety margin at the reference posture are
+   excluded too (listed in ``dropped_pairs``), as retargeting drops them;
 5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`).
 
 Passive joint properties of the URDF (``<dynamics damping friction>``) belong to the "physical
@@ -81,7 +81,7 @@ class SimModel:
     self_pairs: tuple[tuple[str, str], ...] = ()
     """Link pairs checked for self-collision."""
     dropped_pairs: tuple[tuple[str, str], ...] = ()
-    """Profile self-collision pairs already in contact at the reference posture (not simulated)."""
+    """Profile self-collision pairs within the safety margin at the reference posture (not simulated)."""
     locked: Mapping[str, float] = field(default_factory=dict)
 
     def index(self, name: str) -> int:
@@ -173,12 +173,57 @@ def _lock_joint(spec: mujoco.MjSpec, name: str, value: float) -> None:
     spec.delete(joint)
 
 
+MUJOCO_MESH_FORMATS = (".stl", ".obj", ".msh")
+
+
+def _convert_meshes(spec: mujoco.MjSpec) -> None:
+    """Meshes MuJoCo cannot decode (e.g. COLLADA ``.dae``) are read with coal's loader (assimp) and
+    given to MuJoCo as vertices and faces (MuJoCo collides with their convex hull either way)."""
+    for mesh in spec.meshes:
+        if not mesh.file or Path(mesh.file).suffix.lower() in MUJOCO_MESH_FORMATS:
+            continue
+        import coal  # installed with Pinocchio (retarget); only needed for such meshes
+
+        bvh = coal.MeshLoader().load(mesh.file, np.ones(3))
+        verts = np.array(bvh.vertices(), dtype=float).reshape(-1, 3)
+        faces = np.array([[t[0], t[1], t[2]] for t in (bvh.tri_indices(i) for i in range(bvh.num_tris))], dtype=int)
+        if len(verts) < 4:
+            raise ValueError(f"mesh {mesh.file} has fewer than 4 vertices")
+        mesh.file = ""
+        mesh.uservert = verts.ravel()
+        mesh.userface = faces.ravel()
+
+
+INERTIA_FLOOR = 1e-8
+"""kg m^2 added to the diagonal of a URDF inertia whose smallest eigenvalue is below it (point masses, which
+Pinocchio accepts and MuJoCo rejects); far below any effect on the dynamics."""
+
+
+def _fix_degenerate_inertias(spec: mujoco.MjSpec) -> list[str]:
+    fixed = []
+    for body in spec.bodies:
+        fi = np.asarray(body.fullinertia, dtype=float)
+        if np.isnan(fi[0]):
+            diag = np.asarray(body.inertia, dtype=float)
+            if body.mass > 0 and diag.min() < INERTIA_FLOOR:
+                body.inertia = np.maximum(diag, INERTIA_FLOOR)
+                fixed.append(body.name)
+            continue
+        full = np.array([[fi[0], fi[3], fi[4]], [fi[3], fi[1], fi[5]], [fi[4], fi[5], fi[2]]])
+        if np.linalg.eigvalsh(full).min() < INERTIA_FLOOR:
+            body.fullinertia = fi + np.array([INERTIA_FLOOR] * 3 + [0.0] * 3)
+            fixed.append(body.name)
+    return fixed
+
+
 def robot_spec(profile: object) -> mujoco.MjSpec:
     """MjSpec of the profile's URDF with locked joints welded (no actuators, no collision setup)."""
     urdf = Path(profile.urdf_path).read_text()  # type: ignore[attr-defined]
     spec = mujoco.MjSpec.from_string(_with_compiler(resolve_package_paths(urdf, profile.package_dirs)))  # type: ignore[attr-defined]
     if getattr(profile, "base", "fixed") != "fixed":
         raise ValueError("the sim supports fixed-base profiles only (upper body)")
+    _convert_meshes(spec)
+    _fix_degenerate_inertias(spec)
     active = set(profile.active_joints)  # type: ignore[attr-defined]
     locked = dict(profile.locked_joints)  # type: ignore[attr-defined]
     for joint in list(spec.joints):
@@ -207,6 +252,12 @@ def _rigid_group(model: mujoco.MjModel) -> np.ndarray:
     return group
 
 
+def _disabled_by_profile(a: str, b: str, patterns: Iterable[tuple[str, str]]) -> bool:
+    """The profile's ``disabled_pairs`` are glob patterns, matched in either order."""
+    return any((fnmatch.fnmatchcase(a, p) and fnmatch.fnmatchcase(b, q)) or
+               (fnmatch.fnmatchcase(b, p) and fnmatch.fnmatchcase(a, q)) for p, q in patterns)
+
+
 def self_collision_pairs(profile: object, model: mujoco.MjModel, bodies: Iterable[str]) -> list[tuple[str, str]]:
     """Link pairs to check: links with geometry (filtered by ``collision.links`` globs), minus pairs
     rigidly attached to each other, parent/child links, SRDF- and profile-disabled pairs."""
@@ -215,14 +266,13 @@ def self_collision_pairs(profile: object, model: mujoco.MjModel, bodies: Iterabl
         return []
     names = [b for b in bodies if not col.links or any(fnmatch.fnmatchcase(b, p) for p in col.links)]
     disabled = srdf_disabled_pairs(profile.srdf_path) if col.use_srdf else set()  # type: ignore[attr-defined]
-    disabled |= {frozenset(p) for p in col.disabled_pairs}
     group = _rigid_group(model)
     ids = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names}
     pairs = []
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             ia, ib = ids[a], ids[b]
-            if group[ia] == group[ib] or frozenset((a, b)) in disabled:
+            if group[ia] == group[ib] or frozenset((a, b)) in disabled or _disabled_by_profile(a, b, col.disabled_pairs):
                 continue
             if group[model.body_parentid[group[ia]]] == group[ib] or group[model.body_parentid[group[ib]]] == group[ia]:
                 continue  # adjacent rigid groups: joined by one joint, their geometry touches by design
@@ -245,14 +295,18 @@ def _name_geoms(spec: mujoco.MjSpec) -> dict[str, list[str]]:
     return out
 
 
-def _touching_pairs(model: mujoco.MjModel, data: mujoco.MjData) -> set[frozenset[str]]:
-    touching = set()
-    for c in data.contact[: data.ncon]:
-        b1 = model.body(model.geom_bodyid[c.geom1]).name
-        b2 = model.body(model.geom_bodyid[c.geom2]).name
-        if c.dist < 0:
-            touching.add(frozenset((b1, b2)))
-    return touching
+def _near_pairs(model: mujoco.MjModel, data: mujoco.MjData, pairs: Sequence[tuple[str, str]],
+                link_geoms: Mapping[str, list[str]], margin: float) -> list[tuple[str, str]]:
+    """Pairs whose geometry is within ``margin`` (signed distance, convex hulls) in ``data``."""
+    near = []
+    for a, b in pairs:
+        for ga in link_geoms.get(a, []):
+            ia = model.geom(ga).id
+            if any(mujoco.mj_geomDistance(model, data, ia, model.geom(gb).id, margin + 0.05, None) <= margin
+                   for gb in link_geoms.get(b, [])):
+                near.append((a, b))
+                break
+    return near
 
 
 # ---------------------------------------------------------------- the builder
@@ -312,7 +366,7 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []
 
     # robot-robot contacts through the filter, minus an exclude for every pair not checked; then
-    # exclude the checked pairs already touching at the reference posture
+    # exclude the checked pairs already within the safety margin at the reference posture
     allowed = {frozenset(p) for p in pairs}
     if pairs:
         for link in link_geoms:
@@ -328,8 +382,7 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     data = mujoco.MjData(model)
     data.qpos[qadr] = reference
     mujoco.mj_forward(model, data)
-    touching = _touching_pairs(model, data)
-    dropped = [p for p in pairs if frozenset(p) in touching]
+    dropped = _near_pairs(model, data, pairs, link_geoms, float(profile.collision.safety_margin))  # type: ignore[attr-defined]
     for a, b in dropped:
         spec.add_exclude(bodyname1=a, bodyname2=b)
     if dropped:
