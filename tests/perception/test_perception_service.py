@@ -139,13 +139,9 @@ def test_stale_or_out_of_order_control_is_ignored(bus, start_service):
 @pytest.mark.parametrize("args,needle", [
     (["--body", "bvh:no/such/clip.bvh"], "does not exist"),
     (["--head", "video:no/such/video.mp4"], "does not exist"),
-    (["--body", "kinect"], "unknown body source"),
     (["--body", "bvh:{garbage}"], "MOTION"),
     (["--head", "video:{garbage}"], "cannot read video"),
-    (["--noise-m", "-1"], "noise_m"),
     (["--head", "camera:97"], "cannot open camera 97"),
-    (["--pan-sign", "2"], "pan_sign"),
-    (["wobble"], "unknown source word"),
 ])
 def test_bad_source_gives_clear_error_and_exit_code_2(bus, start_service, tmp_path, args, needle):
     garbage = tmp_path / "garbage.bin"
@@ -154,6 +150,18 @@ def test_bad_source_gives_clear_error_and_exit_code_2(bus, start_service, tmp_pa
     proc = start_service("perception", *args, wait=False)
     assert proc.proc.wait(timeout=30) == 2
     assert needle in proc.output()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--body", "kinect"], "unknown body source"), (["--noise-m", "-1"], "noise_m"),
+    (["--pan-sign", "2"], "pan_sign"), (["--body-rate-hz", "0"], "must be positive"),
+    (["wobble"], "unknown source word")])
+def test_bad_options_exit_2_in_process(bus, capfd, args, needle):
+    from kagami.perception.service import main
+
+    assert main([*bus.client_args(), "--service-id", "perception-bad", *args]) == 2
+    out = capfd.readouterr()
+    assert needle in out.out + out.err
 
 
 def make_video(path, frames: int = 60, fps: float = 20.0, dx_per_frame: float = 1.5, blank_after: int = 0) -> None:
