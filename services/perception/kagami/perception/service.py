@@ -227,6 +227,9 @@ class Perception:
         return None
 
     def close(self) -> None:
+        """Release the camera or video once the loops using it have stopped (stop is already set)."""
+        for loop in self.node.loops:
+            loop.join(timeout=2.0)
         if self.head is not None:
             self.head.close()
 
