@@ -116,6 +116,7 @@ def test_control_starts_stops_and_switches_sources(bus, start_service, tmp_path,
     body.clear()
     body.wait_count(3, timeout=10)
     assert proc.proc.poll() is None
+    assert proc.stop() == 0
 
 
 def test_stale_or_out_of_order_control_is_ignored(bus, start_service):
@@ -183,7 +184,7 @@ def test_video_head_source_tracks_the_face_at_20hz(bus, start_service, tmp_path)
     video = tmp_path / "face.avi"
     make_video(video, frames=80)  # 4 s, the face drifting right by 1.5 px per frame
     head = bus.collect("human/head", HeadPose)
-    start_service("perception", "--body", "none", "--head", f"video:{video}", "--loop", "false")
+    proc = start_service("perception", "--body", "none", "--head", f"video:{video}", "--loop", "false")
     head.wait_count(5, timeout=15)
     time.sleep(2.5)
     msgs = list(head.messages)
@@ -191,6 +192,7 @@ def test_video_head_source_tracks_the_face_at_20hz(bus, start_service, tmp_path)
     assert all(m.tracked for m in msgs)
     assert msgs[-1].pan > 0.05  # the face moved right: pan > 0 (operator's left)
     assert abs(msgs[-1].tilt) < 0.02
+    assert proc.stop() == 0  # SIGTERM: clean exit, video released after the loops stopped
 
 
 def test_face_leaving_the_video_is_reported_lost_and_health_degraded(bus, start_service, tmp_path):
