@@ -94,7 +94,7 @@ class CCLIK:
         self.hi_clamp = robot.upper - margin
         self.vmax_ik = np.array([self.profile.velocity_limits[j] for j in self.profile.ik_joints])
         self.collision = SelfCollision(robot, self.ik)
-        self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation)
+        self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation, d.weight)
                       for d in self.profile.descriptors]
         self.chain = {t.name: self._chain_mask(t.frame_id) for t in self.tasks}
         self.upstream = {a: {b: bool(np.all(self.chain[a] >= self.chain[b])) for b in self.chain} for a in self.chain}
@@ -182,6 +182,10 @@ class CCLIK:
                 errors[t.name] = float(np.linalg.norm(e))
                 rhs.append(v_d + g.kp * e)
         b = np.concatenate(rhs) if rhs else np.zeros(0)
+        row_w = np.concatenate([np.full(t.size, t.weight) for t in tasks]) if tasks else np.zeros(0)
+        if np.any(row_w != 1.0):  # task weights (profile): scale rows of J and of the right-hand side
+            J = J * row_w[:, None]
+            b = b * row_w
 
         # Eqs. 7-8 and 9-18: weights.
         grad_h = wt.joint_limit_gradient(q_ik, self.lo_ik, self.hi_ik)
@@ -240,12 +244,11 @@ class CCLIK:
     def _near(self, within: float) -> NearPairs:
         """Pairs closer than ``within`` at the current q (self.data after FK), reusing exact
         distances the guard already computed at this q."""
-        cand = np.flatnonzero(self.lower_bound < within)
+        need = self.lower_bound < within
         known = self.exact_at_q
         if len(known):
-            fresh = np.setdiff1d(cand, known.pairs, assume_unique=True)
-        else:
-            fresh = cand
+            need[known.pairs] = False
+        fresh = np.flatnonzero(need)
         new = self.collision.distances(self.data, fresh)
         self.lower_bound[new.pairs] = new.distance
         merged = _concat(known, new)

@@ -115,28 +115,29 @@ class SelfCollision:
                 self.support[j, jm.idx_v:jm.idx_v + jm.nv] = True
         self.support_cols = self.support[:, self.columns]
         self.names = [(p.link_a, p.link_b) for p in robot.pairs]
-        self.reach = self._joint_reach()
+        self.geometry_reach = self._geometry_reach()
+        self.reach = self.geometry_reach.max(axis=0)
         sa, sb = self.support[self.joint_of[self.pair_a]], self.support[self.joint_of[self.pair_b]]
-        self.motion = (sa ^ sb) * self.reach[None, :]
+        self.motion = (sa & ~sb) * self.geometry_reach[self.pair_a] + (sb & ~sa) * self.geometry_reach[self.pair_b]
 
-    def _joint_reach(self) -> np.ndarray:
-        """R_i per v index: an upper bound on the distance from joint i's axis to any geometry point
-        it moves (joint offsets along the chain + the bounding sphere), whatever the posture."""
+    def _geometry_reach(self) -> np.ndarray:
+        """R[g, i]: an upper bound on the distance from joint i's axis to any point of geometry g
+        (joint offsets along the chain + the bounding sphere), whatever the posture; 0 when joint i
+        does not move g."""
         m = self.model
-        reach = np.zeros(m.nv)
+        reach = np.zeros((len(self.joint_of), m.nv))
         for g, j in enumerate(self.joint_of):
             k, length = int(j), float(np.linalg.norm(self.centres[g]) + self.radii[g])
             while k > 0:
                 jm = m.joints[k]
-                sl = slice(jm.idx_v, jm.idx_v + jm.nv)
-                reach[sl] = np.maximum(reach[sl], length)
+                reach[g, jm.idx_v:jm.idx_v + jm.nv] = length
                 length += float(np.linalg.norm(m.jointPlacements[k].translation))
                 k = int(m.parents[k])
         return reach
 
     def motion_bound(self, dq: np.ndarray) -> np.ndarray:
         """Per pair, a bound on how much its distance can change when q moves by dq (straight line):
-        Σ |dq_i| R_i over the joints that move exactly one of its two bodies."""
+        Σ |dq_i| R_i(g) over the joints i that move exactly one of its two geometries g."""
         return self.motion @ np.abs(dq)
 
     @property

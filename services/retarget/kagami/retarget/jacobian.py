@@ -22,6 +22,7 @@ class TaskRows:
     frame_id: int
     position: bool
     orientation: bool
+    weight: float = 1.0
 
     @property
     def size(self) -> int:

@@ -62,6 +62,9 @@ class Descriptor:
     scale: str
     position: bool = True
     orientation: bool = False
+    weight: float = 1.0
+    """Task weight: this descriptor's rows of J and of v_d + K_p e are scaled by it (beyond the paper:
+    a low weight lets the elbows shape the arm without pulling the hands off their targets)."""
 
 
 @dataclass(frozen=True)
@@ -312,7 +315,10 @@ def _descriptors(raw: list[Any], source: Path, groups: Mapping[str, ScalingGroup
         desc = Descriptor(name=_get(d, "name", source, str), frame=_get(d, "frame", source, str),
                           anchor=_get(d, "anchor", source, str), robot_anchor=_get(d, "robot_anchor", source, str),
                           scale=_get(d, "scale", source, str), position=_get(d, "position", source, bool, True),
-                          orientation=_get(d, "orientation", source, bool, False))
+                          orientation=_get(d, "orientation", source, bool, False),
+                          weight=_get(d, "weight", source, float, 1.0))
+        if not desc.weight > 0:
+            raise ProfileError(f"{source.name}: descriptor {desc.name!r} needs a positive weight")
         if desc.scale not in groups:
             raise ProfileError(f"{source.name}: descriptor {desc.name!r} uses unknown scaling group {desc.scale!r}; "
                                f"known: {', '.join(groups)}")

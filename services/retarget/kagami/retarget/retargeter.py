@@ -78,14 +78,14 @@ class Retargeter:
         zeros = np.zeros(len(self.out_idx))
         return Reference(self.profile.reference_joints, self.solver.q[self.out_idx].copy(), zeros, zeros.copy(), reason)
 
-    def targets(self, frame: TaskFrame) -> dict[str, Target]:
+    def targets(self, frame: TaskFrame, count: bool = False) -> dict[str, Target]:
         """Robot-frame targets of the profile descriptors present (with their anchors) in ``frame``."""
         got = {d.name: d for d in frame.descriptors}
         out = {}
         for name, m in self.maps.items():
             d, a = got.get(name), got.get(m.descriptor.anchor)
             if d is None or a is None or min(d.confidence, a.confidence) < self.min_confidence:
-                self.counts["descriptors_missing"] += 1
+                self.counts["descriptors_missing"] += int(count)
                 continue
             p, v = m.target(np.asarray(d.position), np.asarray(d.velocity), np.asarray(a.position),
                             np.asarray(a.velocity))
@@ -115,7 +115,7 @@ class Retargeter:
         dt = self._dt(frame.target_ns)
         self.last_target_ns = frame.target_ns
 
-        targets = self.targets(frame) if frame.body_valid else {}
+        targets = self.targets(frame, count=True) if frame.body_valid else {}
         if not frame.body_valid:
             self.counts["held_body_invalid"] += 1
         nudges = {}

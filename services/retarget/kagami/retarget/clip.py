@@ -1,0 +1,133 @@
+"""Offline retargeting of a whole keypoint clip and its quality metrics.
+
+Feeds a human-frame keypoint track (e.g. a BVH clip resampled by ``kagami.perception.bvh``) through
+the same :class:`Retargeter` the service runs, one CCLIK step per frame, and measures:
+
+- hand and elbow position error after scaling: |p_robot(q_k) - p_r(t_k)| per frame (mm);
+- joint-limit violations: frames x joints outside [q_min, q_max] (must be 0);
+- minimum self-distance over the clip: exact coal distance of every pair, every frame (mm);
+- peak joint velocity (rad/s) and the retargeting rate (frames per second of compute).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from kagami.protocol import DescriptorTarget, Header, TaskFrame
+
+from .collision import all_distances
+from .model import RobotModel
+from .retargeter import Retargeter
+from .scaling import human_lengths
+
+HANDS = ("left_wrist", "right_wrist")
+ELBOWS = ("left_elbow", "right_elbow")
+
+
+@dataclass(frozen=True, eq=False)
+class ClipResult:
+    """Per-frame outputs (T frames) and the clip's metrics."""
+
+    times: np.ndarray
+    names: tuple[str, ...]
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    descriptor_names: tuple[str, ...]
+    targets: np.ndarray
+    """T x D x 3 scaled targets p_r (robot base frame; NaN where absent)."""
+    positions: np.ndarray
+    """T x D x 3 robot descriptor positions after each step."""
+    step_s: np.ndarray
+    min_distance: np.ndarray
+    """T exact minimum self-distance per frame (m)."""
+    limit_violations: int
+    counters: dict[str, int]
+
+    def errors(self, names: tuple[str, ...]) -> np.ndarray:
+        idx = [self.descriptor_names.index(n) for n in names if n in self.descriptor_names]
+        err = np.linalg.norm(self.positions[:, idx] - self.targets[:, idx], axis=2).ravel()
+        return err[np.isfinite(err)]
+
+    def metrics(self) -> dict[str, float]:
+        hand, elbow = self.errors(HANDS) * 1e3, self.errors(ELBOWS) * 1e3
+
+        def pct(a: np.ndarray, p: float) -> float:
+            return float(np.percentile(a, p)) if len(a) else float("nan")
+        return {
+            "frames": float(len(self.times)),
+            "hand_err_mm_p50": pct(hand, 50), "hand_err_mm_p95": pct(hand, 95),
+            "elbow_err_mm_p50": pct(elbow, 50), "elbow_err_mm_p95": pct(elbow, 95),
+            "limit_violations": float(self.limit_violations),
+            "min_self_dist_mm": float(np.min(self.min_distance) * 1e3) if len(self.min_distance) else float("nan"),
+            "peak_qd": float(np.max(np.abs(self.qd))) if len(self.qd) else 0.0,
+            "step_ms_p50": float(np.median(self.step_s) * 1e3), "step_ms_p99": float(np.percentile(self.step_s, 99) * 1e3),
+            "frames_per_s": float(len(self.step_s) / max(np.sum(self.step_s), 1e-12)),
+            "guard_acts": float(self.counters.get("collision_guard_acts", 0)),
+            "limit_clamps": float(self.counters.get("limit_clamps", 0)),
+        }
+
+
+def task_frames(names: tuple[str, ...], points: np.ndarray, rate: float, start: int = 0) -> list[TaskFrame]:
+    """TaskFrames from a keypoint track (T x K x 3, human frame) with finite-difference velocities;
+    ``start`` numbers the first frame (target time start / rate)."""
+    vel = np.gradient(points, 1.0 / rate, axis=0) if len(points) > 1 else np.zeros_like(points)
+    frames = []
+    for k in range(len(points)):
+        t_ns = int(round((k + start) * 1e9 / rate)) + 1
+        descs = [DescriptorTarget(name=n, position=points[k, i].tolist(), velocity=vel[k, i].tolist())
+                 for i, n in enumerate(names)]
+        frames.append(TaskFrame(header=Header(source="clip", seq=k, stamp_ns=t_ns, wall_ns=t_ns), target_ns=t_ns,
+                                body_valid=True, head_valid=False, descriptors=descs))
+    return frames
+
+
+def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray, rate: float, *,
+                   measure_human: bool = True, distance_every: int = 1, settle_s: float = 2.0) -> ClipResult:
+    """Retarget a keypoint track (T x K x 3 at ``rate`` Hz); see the module doc for the metrics.
+
+    ``settle_s``: before the clip, hold its first frame this long (not measured), so the robot
+    starts on the clip's first pose instead of catching up from its reference posture.
+    ``measure_human``: scale with the clip's own median limb lengths instead of the profile's.
+    ``distance_every``: exact all-pair distances every n-th frame (1 = every frame).
+    """
+    profile = robot.profile
+    lengths = None
+    if measure_human:
+        lengths = human_lengths(profile, [dict(zip(names, p)) for p in points])
+    rt = Retargeter(robot, human_lengths=lengths)
+    desc_names = tuple(d.name for d in profile.descriptors)
+    out_idx = rt.out_idx
+    T, D = len(points), len(desc_names)
+    q = np.zeros((T, len(out_idx)))
+    qd, qdd = np.zeros_like(q), np.zeros_like(q)
+    targets = np.full((T, D, 3), np.nan)
+    positions = np.zeros((T, D, 3))
+    step_s = np.zeros(T)
+    min_d = []
+    violations = 0
+    lo, hi = robot.lower, robot.upper
+    n_settle = int(round(settle_s * rate))
+    if n_settle and T:
+        for frame in task_frames(names, np.repeat(points[:1], n_settle, axis=0), rate):
+            rt.process(frame)
+    for k, frame in enumerate(task_frames(names, points, rate, start=n_settle)):
+        t0 = time.perf_counter()
+        ref = rt.process(frame)
+        step_s[k] = time.perf_counter() - t0
+        assert ref is not None
+        q[k], qd[k], qdd[k] = ref.q, ref.qd, ref.qdd
+        full = rt.solver.q
+        violations += int(np.count_nonzero((full < lo - 1e-12) | (full > hi + 1e-12)))
+        for i, (name, tgt) in enumerate(rt.targets(frame).items()):
+            targets[k, desc_names.index(name)] = tgt.position
+        pos = rt.solver.positions()
+        positions[k] = [pos[n] for n in desc_names]
+        if profile.collision.enabled and robot.pairs and k % distance_every == 0:
+            min_d.append(float(all_distances(robot, full).min()))
+    return ClipResult(times=np.arange(T) / rate, names=profile.reference_joints, q=q, qd=qd, qdd=qdd,
+                      descriptor_names=desc_names, targets=targets, positions=positions, step_s=step_s,
+                      min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters())
