@@ -60,3 +60,16 @@ def test_push_reaches_a_running_sim(bus, start_service):
     contacts.wait_for(lambda r: r.applied == ["arm_left_7_link"], timeout=15)
     assert main(["push", "arm_left_7_link", "0", "0", "1", "--duration", "99", "--wait", "5",
                  "--robot", bus.robot, "--connect", bus.endpoint, "--listen", "tcp/127.0.0.1:0"]) == 2
+
+
+def test_png_writer_round_trips(tmp_path):
+    import cv2
+
+    from kagami.sim.camera import write_png
+
+    img = np.random.default_rng(0).integers(0, 256, (7, 11, 3), dtype=np.uint8)
+    write_png(tmp_path / "x.png", img)
+    back = cv2.imread(str(tmp_path / "x.png"))[:, :, ::-1]
+    np.testing.assert_array_equal(back, img)
+    with pytest.raises(ValueError):
+        write_png(tmp_path / "y.png", img.astype(float))

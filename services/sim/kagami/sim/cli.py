@@ -115,7 +115,7 @@ def render_main(argv: Sequence[str]) -> int:
         print(f"kagami sim render: --size must look like 320x240, got {args.size!r}", file=sys.stderr)
         return 2
     os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported
-    from .camera import VIEWS, Camera
+    from .camera import VIEWS, Camera, write_png
     from .model import build_model
     from .physics import Simulator
 
@@ -135,11 +135,9 @@ def render_main(argv: Sequence[str]) -> int:
         frame = cam.render(s.data, args.view)
     finally:
         cam.close()
-    import cv2
-
     args.out.mkdir(parents=True, exist_ok=True)
     rgb_path, depth_path = args.out / f"{args.view}_rgb.png", args.out / f"{args.view}_depth.npy"
-    cv2.imwrite(str(rgb_path), frame.rgb[:, :, ::-1])
+    write_png(rgb_path, frame.rgb)
     np.save(depth_path, frame.depth)
     print(f"wrote {rgb_path} and {depth_path} (depth {frame.depth.min():.2f}..{frame.depth.max():.2f} m)")
     return 0
