@@ -4,8 +4,9 @@ servo loads (paper Section VIII: the transformer "has to be identified previousl
 
 Procedure: wait for ``robot/state``; hold the current posture for ``--settle`` s; excite every
 servo joint at once with independent random steps of position offset and velocity command
-(:func:`kagami.servo.identify.excitation`), one command per received state so every state sample
-pairs with the command in effect; hold the start posture again; fit each joint
+(:func:`kagami.servo.identify.excitation`), one command per received state; pair every state with
+the command in effect by arrival/send time, keeping only states preceded by ``--window`` s of a
+constant command (:func:`pair_samples`); hold the start posture again; fit each joint
 (:func:`kagami.servo.identify.fit_unit`) on the measured actuator torque. ``--compare-profile``
 prints the profile's actuator values beside the fit (for checking against a sim; never used by the
 fit).
@@ -38,15 +39,15 @@ class StateInbox:
     """Received robot states, handed to the identification loop one at a time."""
 
     def __init__(self) -> None:
-        self._items: deque[JointState] = deque(maxlen=64)
+        self._items: deque[tuple[JointState, int]] = deque(maxlen=256)
         self._cond = threading.Condition()
 
     def add(self, msg: JointState) -> None:
         with self._cond:
-            self._items.append(msg)
+            self._items.append((msg, time.monotonic_ns()))
             self._cond.notify_all()
 
-    def next(self, timeout: float) -> JointState | None:
+    def next(self, timeout: float) -> tuple[JointState, int] | None:
         deadline = time.monotonic() + timeout
         with self._cond:
             while not self._items:
@@ -56,9 +57,35 @@ class StateInbox:
                 self._cond.wait(left)
             return self._items.popleft()
 
-    def drain(self) -> None:
+    def drain(self) -> list[tuple[JointState, int]]:
         with self._cond:
+            items = list(self._items)
             self._items.clear()
+            return items
+
+
+def pair_samples(commands: list[tuple[int, np.ndarray, np.ndarray, bool]],
+                 states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
+                 window_ns: int) -> list[tuple[np.ndarray, ...]]:
+    """Pair each state with the command in effect, by arrival and send times (one host clock).
+
+    A state received at t is used only when every command sent in [t − window, t] is the same
+    (so whichever of them the robot applied, it is that one) and it was an excitation command.
+    """
+    send_t = np.array([c[0] for c in commands])
+    rows = []
+    for t, q, qd, tau in states:
+        hi = int(np.searchsorted(send_t, t, side="right")) - 1
+        lo = int(np.searchsorted(send_t, t - window_ns, side="left")) - 1
+        if lo < 0 or hi < 0:
+            continue
+        ref = commands[hi]
+        if not ref[3]:
+            continue
+        if all(np.array_equal(commands[j][1], ref[1]) and np.array_equal(commands[j][2], ref[2])
+               for j in range(lo, hi)):
+            rows.append((ref[1], ref[2], q, qd, tau))
+    return rows
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,6 +101,8 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--hold", type=float, default=0.06, help="hold time of each step, s [default: 0.06]")
     ident.add_argument("--settle", type=float, default=0.5, help="hold before and after the excitation, s [default: 0.5]")
     ident.add_argument("--seed", type=int, default=0, help="random seed of the excitation [default: 0]")
+    ident.add_argument("--window", type=float, default=0.012,
+                       help="a state is used only if the command was constant this long before it, s [default: 0.012]")
     ident.add_argument("--rate", type=float, default=200.0, help="expected robot state rate, Hz [default: 200]")
     ident.add_argument("--compare-profile", action="store_true",
                        help="print the profile's actuator parameters beside the fit (sim check)")
@@ -110,7 +139,7 @@ def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: P
     if not pub.wait_matched(10.0):
         print("kagami servo identify: nobody subscribes to robot/command", file=sys.stderr)
         return EXIT_ERROR
-    q0, _, _ = _positions(first, names)
+    q0, _, _ = _positions(first[0], names)
     lim = robot.limits()
     ex = excitation(q0, lim.q_min, lim.q_max, amplitude=args.amplitude, velocity=args.velocity, hold_s=args.hold,
                     duration_s=args.duration, rate_hz=args.rate, seed=args.seed)
@@ -120,31 +149,23 @@ def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: P
     plan_qd = np.vstack([np.tile(zeros, (settle, 1)), ex.qd_c, np.tile(zeros, (settle, 1))])
     excite = np.zeros(len(plan_q), dtype=bool)
     excite[settle:settle + len(ex.q_c)] = True
-    changed = np.zeros(len(plan_q), dtype=bool)
-    changed[settle:settle + len(ex.q_c)] = ex.changed
-    rows: list[tuple[np.ndarray, ...]] = []
     inbox.drain()
-    last_stamp = first.header.stamp_ns
-    sent: tuple[np.ndarray, np.ndarray, bool] | None = None
-    skip = 0
+    commands: list[tuple[int, np.ndarray, np.ndarray, bool]] = []
+    states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     print(f"identifying {len(names)} joints: {args.duration:.0f} s of excitation ...", file=sys.stderr)
     for k in range(len(plan_q)):
-        msg = inbox.next(2.0)
-        if msg is None:
+        got = inbox.next(2.0)
+        if got is None:
             print("kagami servo identify: robot state stopped arriving", file=sys.stderr)
             return EXIT_ERROR
-        if msg.header.stamp_ns <= last_stamp:
-            continue
-        last_stamp = msg.header.stamp_ns
-        q, qd, tau = _positions(msg, names)
-        if sent is not None and sent[2] and skip == 0:
-            rows.append((sent[0], sent[1], q, qd, tau))
-        skip = max(0, skip - 1)
-        if changed[k]:
-            skip = 1  # the first state after a change may still show the previous command
-        pub.put(JointCommand(header=pub.header(msg.header.trace()), names=names, position=plan_q[k].tolist(),
-                             velocity=plan_qd[k].tolist()))
-        sent = (plan_q[k], plan_qd[k], bool(excite[k]))
+        batch = [got, *inbox.drain()]
+        for msg, recv in batch:
+            q, qd, tau = _positions(msg, names)
+            states.append((recv, q, qd, tau))
+        pub.put(JointCommand(header=pub.header(batch[-1][0].header.trace()), names=names,
+                             position=plan_q[k].tolist(), velocity=plan_qd[k].tolist()))
+        commands.append((time.monotonic_ns(), plan_q[k], plan_qd[k], bool(excite[k])))
+    rows = pair_samples(commands, states, int(args.window * 1e9))
     if len(rows) < 100:
         print(f"kagami servo identify: only {len(rows)} usable samples", file=sys.stderr)
         return EXIT_ERROR

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,10 @@ from .safety import Limits, all_finite, clamp_reference, saturate_torque
 from .transformer import Strategy, UnitParams, transform
 
 
+FRICTION_EPS = 0.02
+"""rad/s: velocity scale of the smoothed Coulomb friction sign."""
+
+
 @dataclass(frozen=True)
 class CoreConfig:
     rate_hz: float = 200.0
@@ -46,13 +50,14 @@ class CoreConfig:
     fifo_depth: int = 2
     fifo_capacity: int = 8
     observer_gain: float = 40.0
-    contact_threshold: float = 6.0
-    contact_release: float = 3.0
-    contact_ticks: int = 2
+    contact_threshold: float = 8.0
+    contact_release: float = 4.0
+    contact_ticks: int = 3
     lead_s: float = 0.0075
     strategy: Strategy | None = None
     auto_start: bool = True
     friction_model: bool = True
+    floating_damping: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -113,7 +118,7 @@ class ServoCore:
         self.strategy: Strategy = cfg.strategy or self.unit.default_strategy()
         n = len(self.names)
         self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
-        self.observer = MomentumObserver(n, cfg.observer_gain)
+        self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
         self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
         self.mode = modes.ModeState(auto_start=cfg.auto_start)
         self._state_map = NameMap(self.names, allow_extra=True)
@@ -171,7 +176,15 @@ class ServoCore:
     # ------------------------------------------------------------ the tick (loop thread)
     def _friction(self, qd: np.ndarray) -> np.ndarray:
         """Physical-joint losses from the URDF: viscous b q̇ plus smoothed Coulomb f_c tanh(q̇/ε)."""
-        return self.damping * qd + self.coulomb * np.tanh(qd / 0.02)
+        return self.damping * qd + self.coulomb * np.tanh(qd / FRICTION_EPS)
+
+    def _friction_ff(self, q_r: np.ndarray, qd_r: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Friction feed-forward (beyond Eq. 20): the URDF's viscous b q̇ on the measured velocity and
+        Coulomb f_c tanh(v/ε) on the velocity the tracking asks for, v = q̇_r + (k_p/k_v) e, so a
+        joint standing still with an error is still pulled out of the Coulomb deadband (which at
+        low gain would otherwise be f_c / (Ĥ_ii k_p): 0.1 rad and more on light wrist joints)."""
+        v = qd_r + (self.gains.kp / self.gains.kv) * (q_r - q)
+        return self.damping * qd + self.coulomb * np.tanh(v / FRICTION_EPS)
 
     def _observe(self, s: Sample, H: np.ndarray, C: np.ndarray, g: np.ndarray) -> None:
         if s is self._observed:
@@ -218,6 +231,8 @@ class ServoCore:
         before = self.mode
         for c in commands or [None]:
             self.mode = modes.step(self.mode, inputs, c, now_ns)
+        if self.mode.mode == "floating" and before.mode != "floating":
+            self.mode = replace(self.mode, reason=f"contact detected ({self.residual_joint}: {self.residual:.1f} N·m)")
         changed = (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
         if self.mode.mode != before.mode:
             self.stats["mode_changes"] += 1
@@ -237,17 +252,20 @@ class ServoCore:
                 else:
                     q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
             alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
-            # friction feed-forward (URDF losses): viscous on the measured, Coulomb on the reference velocity
-            tau = computed_torque(t.H, t.c, t.g, alpha) + self.damping * s.qd + self.coulomb * np.tanh(qd_r / 0.02)
+            tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(q_r, qd_r, s.q, s.qd)
             self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
             trace = ref.trace
         elif mode == "floating":
-            tau = gravity_compensation(t.g)
+            # gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
+            # pushed arm comes to rest instead of coasting into its limits
+            tau = gravity_compensation(t.g) - self.cfg.floating_damping * (t.H @ s.qd)
             trace = s.trace
-        else:  # halted: hold the posture at halt time, zero velocity
-            assert self._hold is not None
-            alpha = resolved_acceleration(self.gains, self._hold, np.zeros_like(s.q), np.zeros_like(s.q), s.q, s.qd)
-            tau = computed_torque(t.H, t.c, t.g, alpha) + self.damping * s.qd
+        else:  # halted: hold the posture at halt time (or at start-up), zero velocity
+            if self._hold is None:
+                self._hold = s.q.copy()
+            zero = np.zeros_like(s.q)
+            alpha = resolved_acceleration(self.gains, self._hold, zero, zero, s.q, s.qd)
+            tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(self._hold, zero, s.q, s.qd)
             trace = s.trace
         tau, nsat = saturate_torque(self.limits, tau)
         self.stats["torque_saturated"] += int(nsat > 0)

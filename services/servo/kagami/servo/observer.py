@@ -53,7 +53,8 @@ class MomentumObserver:
         τ, q and q̇ are samples of continuous signals (the measured actuator torque), so the
         integral uses the trapezoid rule between consecutive samples.
 
-        A gap longer than ``max_gap_s`` (or time going backwards) restarts the observer.
+        A gap longer than ``max_gap_s`` (a lost or late state: the integral would be wrong, and a
+        wrong integral looks like contact) or time going backwards restarts the observer.
         """
         p = H @ qd
         beta = tau + C.T @ qd - g

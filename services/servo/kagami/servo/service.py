@@ -38,9 +38,9 @@ class ServoConfig:
     fifo_depth: int = opt(2, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency)")
     fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
     observer_gain: float = opt(40.0, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
-    contact_threshold: float = opt(6.0, "observer residual (max |r_i|, N m) that raises contact")
-    contact_release: float = opt(3.0, "residual below which the contact is considered gone (hysteresis)")
-    contact_ticks: int = opt(2, "consecutive samples above the threshold needed to raise contact")
+    contact_threshold: float = opt(8.0, "observer residual (max |r_i|, N m) that raises contact")
+    contact_release: float = opt(4.0, "residual below which the contact is considered gone (hysteresis)")
+    contact_ticks: int = opt(3, "consecutive samples above the threshold needed to raise contact")
     lead_s: float = opt(0.0075, "position prediction horizon of the transformer, s (state-to-command delay "
                                 "plus half the hold interval)")
     strategy: Literal["position", "velocity"] = opt(
@@ -48,6 +48,9 @@ class ServoConfig:
                     "velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)")
     auto_start: bool = opt(True, "enter tracking on the first fresh references after start-up (later: resume)")
     friction_model: bool = opt(True, "use the URDF's joint damping/friction in the observer and as feed-forward")
+    floating_damping: float = opt(3.0, "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
+                                       "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
+                                       "gravity compensation")
     torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
     status_hz: float = opt(10.0, "ServoStatus rate, Hz (also sent on every mode change)")
 
@@ -71,7 +74,7 @@ class ServoService:
             observer_gain=cfg.observer_gain, contact_threshold=cfg.contact_threshold,
             contact_release=cfg.contact_release, contact_ticks=cfg.contact_ticks, lead_s=cfg.lead_s,
             strategy=cfg.strategy, auto_start=cfg.auto_start,
-            friction_model=cfg.friction_model)
+            friction_model=cfg.friction_model, floating_damping=cfg.floating_damping)
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
                               core_cfg)
         self.names = list(self.robot.names)
