@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import msgspec
 import pytest
 
 from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState, ServiceHealth
@@ -145,6 +146,15 @@ def test_malformed_commands_are_counted_and_ignored(bus, sim):
     health.wait_for(lambda h: _counter(h, "commands_clamped_values") >= 1, timeout=10)
     s = state.wait_for(lambda s: _q(s, ELBOW) > -0.05, timeout=20)
     assert _q(s, ELBOW) <= 0.02
+    # an older command from the same source (out of order) is dropped and counted
+    newest = cmd.header()
+    cmd.put(JointCommand(header=newest, names=[ELBOW], position=[-0.3]))
+    stale = msgspec.structs.replace(newest, seq=newest.seq + 1, stamp_ns=newest.stamp_ns - 1_000_000_000)
+    cmd.put(JointCommand(header=stale, names=[ELBOW], position=[-2.0]))
+    health.wait_for(lambda h: _counter(h, "commands_out_of_order") >= 1, timeout=10)
+    s = state.wait_for(lambda s: abs(_q(s, ELBOW) + 0.3) < 0.03, timeout=20)
+    time.sleep(0.5)
+    assert abs(_q(state.messages[-1], ELBOW) + 0.3) < 0.03  # the stale -2.0 was not applied
     # the service is still alive and publishing
     n = len(state.messages)
     state.wait_count(n + 20, timeout=10)
