@@ -204,3 +204,17 @@ def test_bad_option_exits_with_a_clear_message(bus, start_service) -> None:
     proc = start_service("sync", "--rate-hz", "0", wait=False)
     assert proc.proc.wait(30) == 2
     assert "rate-hz must be positive" in proc.output()
+
+
+def test_restarted_publisher_is_followed(bus, sync) -> None:
+    proc, frames, health = sync
+    t0 = time.monotonic_ns()
+    with Feeder(bus, t0, faults=False, source="perception-a"):
+        frames.wait_for(lambda f: f.header.origin is not None and f.header.origin.source == "perception-a", timeout=10)
+    # a new publisher (restarted perception: new id, sequence from 0) takes over at once
+    with Feeder(bus, t0, faults=False, source="perception-b"):
+        f = frames.wait_for(lambda f: f.header.origin is not None and f.header.origin.source == "perception-b",
+                            timeout=10)
+        assert f.body_valid
+    h = health.wait_for(lambda m: m.counters.get("body_restart", 0) >= 1, timeout=10)
+    assert h.counters.get("body_out_of_order", 0) == 0
