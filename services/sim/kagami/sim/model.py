@@ -317,6 +317,42 @@ def _limits(model: mujoco.MjModel, joint_ids: Sequence[int]) -> tuple[np.ndarray
     return lo, hi
 
 
+def _add_units(spec: mujoco.MjSpec, joints: Sequence[str], unit: PositionControlUnit) -> None:
+    """One affine ``general`` actuator per joint realising the position control unit."""
+    for i, name in enumerate(joints):
+        joint = spec.joint(name)
+        if joint is None:
+            raise KeyError(f"active joint {name!r} is not in the model")
+        gain, bias = mujoco_gain_bias(float(unit.kp[i]), float(unit.kv[i]))
+        act = spec.add_actuator()
+        act.name = name
+        act.target = name
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm = [gain] + [0.0] * 9
+        act.biasprm = list(bias) + [0.0] * 7
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-float(unit.tau_max[i]), float(unit.tau_max[i])]
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE  # the unit's limit is the torque limit
+
+
+def _enable_self_collision(spec: mujoco.MjSpec, link_geoms: Mapping[str, list[str]], links: Sequence[str],
+                           pairs: Sequence[tuple[str, str]]) -> None:
+    """Robot links collide through the filter; every link pair not in ``pairs`` gets an exclude."""
+    if not pairs:
+        return
+    allowed = {frozenset(p) for p in pairs}
+    for names in link_geoms.values():
+        for name in names:
+            spec.geom(name).conaffinity = ROBOT_CONAFFINITY | ROBOT_CONTYPE
+    for i, a in enumerate(links):
+        for b in links[i + 1:]:
+            if frozenset((a, b)) not in allowed:
+                spec.add_exclude(bodyname1=a, bodyname2=b)
+
+
 def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001, passive: bool = True,
                 self_collision: bool = True) -> SimModel:
     """Compile the MuJoCo model of ``profile`` (a :class:`kagami.retarget.profile.RobotProfile`).
@@ -338,23 +374,7 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
         for joint in spec.joints:
             joint.damping = np.zeros_like(np.atleast_1d(joint.damping))
             joint.frictionloss = 0.0
-    for i, name in enumerate(joints):
-        joint = spec.joint(name)
-        if joint is None:
-            raise KeyError(f"active joint {name!r} is not in the model")
-        gain, bias = mujoco_gain_bias(float(unit.kp[i]), float(unit.kv[i]))
-        act = spec.add_actuator()
-        act.name = name
-        act.target = name
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        act.gainprm = [gain] + [0.0] * 9
-        act.biasprm = list(bias) + [0.0] * 7
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-float(unit.tau_max[i]), float(unit.tau_max[i])]
-        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE  # the unit's limit is the torque limit
+    _add_units(spec, joints, unit)
     robot_names = {b.name for b in spec.bodies if b.name != "world"}
     objects: tuple[str, ...] = ()
     if scene:
@@ -365,17 +385,8 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     robot_links = [b for b in _body_names_with_geoms(spec) if b in robot_names]
     pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []
 
-    # robot-robot contacts through the filter, minus an exclude for every pair not checked; then
-    # exclude the checked pairs already within the safety margin at the reference posture
-    allowed = {frozenset(p) for p in pairs}
-    if pairs:
-        for link in link_geoms:
-            for name in link_geoms[link]:
-                spec.geom(name).conaffinity = ROBOT_CONAFFINITY | ROBOT_CONTYPE
-        for i, a in enumerate(robot_links):
-            for b in robot_links[i + 1:]:
-                if frozenset((a, b)) not in allowed:
-                    spec.add_exclude(bodyname1=a, bodyname2=b)
+    _enable_self_collision(spec, link_geoms, robot_links, pairs)
+    # then exclude the checked pairs already within the safety margin at the reference posture
     model = spec.compile()
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in joints], dtype=int)
     reference = _reference(profile, model, joints)
