@@ -3,10 +3,23 @@
 #
 #   docker build -f deploy/Dockerfile -t kagami:latest .                          # public base image
 #   docker build -f deploy/Dockerfile --build-arg BASE_IMAGE=kagami-base:bookworm \
-#                --network host -t kagami:latest .                                # local base (deploy/base)
+#                -t kagami:latest .                                               # local base (deploy/base)
 #
-# The base image needs python3 (3.11) with the venv module, and ca-certificates.
+# The base image needs python3 (3.11) with the venv module, and ca-certificates. The build installs
+# from PyPI and Debian's archive (libgomp1); add `--network host` where the default bridge network
+# has no way out.
 ARG BASE_IMAGE=python:3.11-slim-bookworm
+
+# Stage 1: only the lock and every workspace member's pyproject.toml, at their paths (a new member
+# needs no edit here). Its files change only when dependencies do, so stage 2's dependency layer
+# stays cached across code changes (timestamps zeroed: the layer's checksum depends on content only).
+FROM ${BASE_IMAGE} AS manifests
+COPY . /src
+RUN mkdir /manifests && cd /src \
+ && find . -name pyproject.toml -exec cp --parents {} /manifests/ \; \
+ && cp uv.lock /manifests/ \
+ && find /manifests -exec touch -h -d @0 {} +
+
 FROM ${BASE_IMAGE}
 
 ARG UV_VERSION=0.13.14
@@ -33,17 +46,7 @@ RUN python3 -m venv /opt/uv \
 WORKDIR /app
 
 # Third-party dependencies first (a layer that changes only with uv.lock or a pyproject.toml).
-# Every workspace member's pyproject.toml is listed here (tests/deploy checks the list).
-COPY pyproject.toml uv.lock ./
-COPY protocol/pyproject.toml protocol/
-COPY runtime/pyproject.toml runtime/
-COPY services/perception/pyproject.toml services/perception/
-COPY services/speech/pyproject.toml services/speech/
-COPY services/sync/pyproject.toml services/sync/
-COPY services/retarget/pyproject.toml services/retarget/
-COPY services/servo/pyproject.toml services/servo/
-COPY services/sim/pyproject.toml services/sim/
-COPY console/pyproject.toml console/
+COPY --from=manifests /manifests/ ./
 RUN uv sync --frozen --no-dev --no-install-workspace --python python3
 
 # The project itself (.dockerignore keeps .venv, .git and build outputs out).
