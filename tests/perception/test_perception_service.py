@@ -49,6 +49,7 @@ def test_synthetic_default_publishes_body_at_14hz_and_head_at_20hz(bus, start_se
     assert 1.4 < pts[0, 2] < 1.8 and pts[2, 1] > 0 > pts[3, 1]  # head height; left shoulder on +y
     assert all(x.tracked for x in h) and np.ptp([x.pan for x in h]) > 0.0
     assert [x.header.seq for x in b] == sorted(x.header.seq for x in b)
+    assert bus.node.metrics.get("decode_errors") == 0  # every message decoded and validated
     hl = health(bus, pred=lambda x: x.counters.get("body_frames", 0) > 0)
     assert hl.state == "ok" and "body synthetic playing" in hl.message and "head synthetic" in hl.message
 
