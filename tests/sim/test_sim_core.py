@@ -118,7 +118,7 @@ def test_push_lasts_its_duration_in_simulated_time(sim):
 # ---------------------------------------------------------------- pacing
 
 def test_pacer_follows_wall_time_times_speed():
-    p = Pacer(dt=0.001, speed=2.0)
+    p = Pacer(dt=0.001, speed=2.0, max_lag_s=0.1)
     assert p.steps_due(100.0, 0.0) == 0
     assert p.steps_due(100.005, 0.0) == 10
     assert p.steps_due(100.010, 0.010) == 10

@@ -1,7 +1,7 @@
 """How many physics steps one loop tick runs, and the real-time factor.
 
 Paced mode (``speed > 0``): simulated time follows ``speed`` x wall time since the start; a tick
-runs the steps that bring it level, at most ``max_lag_s`` of simulated time (beyond that the lag
+runs the steps that bring it level, at most ``max_lag_s`` (0.25 s) of simulated time (beyond that the lag
 is dropped and counted: the simulation slows down instead of bursting). Free-running
 (``speed == 0``): the caller steps in chunks until its time budget for the tick is spent.
 """
@@ -18,7 +18,7 @@ class Pacer:
 
     dt: float
     speed: float
-    max_lag_s: float = 0.1
+    max_lag_s: float = 0.25
 
     def __post_init__(self) -> None:
         if not self.dt > 0:
