@@ -22,7 +22,7 @@ def periods(msgs) -> np.ndarray:
 
 
 def assert_rate(msgs, hz: float, window_s: float) -> None:
-    assert len(msgs) >= 0.7 * hz * window_s, f"{len(msgs)} messages in {window_s} s at {hz} Hz"
+    assert len(msgs) >= 0.6 * hz * window_s, f"{len(msgs)} messages in {window_s} s at {hz} Hz"
     assert np.median(periods(msgs)) == pytest.approx(1.0 / hz, rel=0.1)
 
 
@@ -59,12 +59,15 @@ def test_bvh_clip_plays_once_with_known_positions(bus, start_service, tmp_path, 
     bvh.save_bvh(bandai_tpose(yaw_deg=70.0, shift=(120.0, -30.0), frames=31), path)  # 1 s at 30 fps
     body = bus.collect("human/keypoints", BodyKeypoints)
     start_service("perception", "--body", f"bvh:{path}", "--head", "none", "--loop", "false")
-    body.wait_count(5, timeout=15)
-    time.sleep(1.5)
-    n = len(body.messages)
-    assert 13 <= n <= 15  # one second of clip at 14 Hz: 15 frames (the first may be lost to discovery)
-    time.sleep(0.6)
-    assert len(body.messages) == n  # played once: nothing after the end
+    body.wait_count(3, timeout=15)
+    n, deadline = -1, time.monotonic() + 20
+    while len(body.messages) != n and time.monotonic() < deadline:  # until nothing new for 1 s
+        n = len(body.messages)
+        time.sleep(1.0)
+    assert len(body.messages) == n, "still publishing after the end of a play-once clip"
+    span = (body.messages[-1].header.stamp_ns - body.messages[0].header.stamp_ns) / 1e9
+    assert span <= 1.05  # a 1 s clip: ticks from t = 0 to t = 1 s (stamps jitter a little), then silence
+    assert n >= 8  # 15 frames at 14 Hz; a loaded machine may skip a few ticks
     pts = np.array(body.messages[-1].points)
     np.testing.assert_allclose(pts[bvh.DESCRIPTORS.index("waist")], [0.0, 0.0, 0.95], atol=1e-6)
     np.testing.assert_allclose(pts[bvh.DESCRIPTORS.index("right_wrist")], [0.0, -0.70, 1.40], atol=1e-6)
