@@ -176,3 +176,28 @@ def test_unknown_profile_exits_with_a_clear_error(bus, start_service):
     code = p.proc.wait(60)
     assert code == 2
     assert "unknown robot" in p.output()
+
+
+def test_camera_writes_rgb_and_depth_behind_a_flag(bus, sim, tmp_path):
+    proc, state, health, _ = sim("--scene", "true", "--camera-hz", "2", "--camera-dir", str(tmp_path),
+                                 "--camera-views", "head,overview", "--camera-width", "64", "--camera-height", "48")
+    h = health.wait_for(lambda h: _counter(h, "camera_frames") >= 2 or _counter(h, "camera_errors") >= 1, timeout=30)
+    if _counter(h, "camera_errors"):
+        pytest.skip(f"no headless OpenGL on this machine: {proc.output()[-300:]}")
+    import cv2
+    import numpy as np
+
+    for view in ("head", "overview"):
+        rgb = cv2.imread(str(tmp_path / f"{view}_rgb.png"))
+        depth = np.load(tmp_path / f"{view}_depth.npy")
+        assert rgb.shape == (48, 64, 3) and depth.shape == (48, 64) and rgb.std() > 1
+        assert np.all(np.isfinite(depth)) and depth.min() > 0.05
+    assert not list(tmp_path.glob(".*tmp*"))  # replaced atomically, no leftovers
+    assert state.messages[-1].header.seq > 10  # the simulation kept running meanwhile
+    proc.stop()
+
+
+def test_camera_flag_without_a_folder_is_a_usage_error(bus, start_service):
+    p = start_service("sim", "--camera-hz", "1", wait=False)
+    assert p.proc.wait(60) == 2
+    assert "--camera-dir" in p.output()

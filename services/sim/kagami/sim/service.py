@@ -7,12 +7,18 @@ at 200 Hz and ground-truth contacts at 20 Hz. See services/sim/README.md.
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np
+from .camera import VIEWS, Camera, write_png  # first: sets MUJOCO_GL=egl (if unset) before MuJoCo loads
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, JointCommand, JointState,
                              ObjectPose, Trace)
@@ -43,6 +49,12 @@ class SimConfig:
     scene: bool = opt(False, "add the table, graspable objects and bin of the paper's first experiment")
     self_collision: bool = opt(True, "simulate the profile's self-collision pairs")
     passive: bool = opt(True, "keep the URDF's joint damping and friction (the physical joint)")
+    camera_hz: float = opt(0.0, "render RGB + depth images at this rate into --camera-dir (0 = off)")
+    camera_dir: str = opt("", "folder for rendered images: <view>_rgb.png, <view>_depth.npy (metres), "
+                              "replaced atomically")
+    camera_views: tuple[str, ...] = opt(("head",), "views to render: head, overview")
+    camera_width: int = opt(320, "rendered image width, pixels")
+    camera_height: int = opt(240, "rendered image height, pixels")
 
 
 class SimService:
@@ -80,9 +92,55 @@ class SimService:
         node.subscribe("sim/wrench", ExternalWrench, self._enqueue)
         node.add_counters(self.counters)
         node.rate_loop(cfg.state_hz, self.tick, name="sim")
+        self.camera_frames = 0
+        self._snapshot: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._snap_lock = threading.Lock()
+        if cfg.camera_hz > 0:
+            self._setup_camera(cfg)
         node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.names),
                                             "self_pairs": len(self.sim_model.self_pairs),
                                             "scene": cfg.scene, "speed": cfg.speed})
+
+    # -------------------------------------------------------------- camera (its own loop thread)
+    def _setup_camera(self, cfg: SimConfig) -> None:
+        if not cfg.camera_dir:
+            raise ValueError("--camera-hz needs --camera-dir (where to write the images)")
+        unknown = [v for v in cfg.camera_views if v not in VIEWS]
+        if unknown or not cfg.camera_views:
+            raise ValueError(f"unknown camera views {unknown}; views: {', '.join(VIEWS)}")
+        self.camera_dir = Path(cfg.camera_dir)
+        self.camera_dir.mkdir(parents=True, exist_ok=True)
+        self._camera: Camera | None = None
+        self._camera_data = mujoco.MjData(self.sim_model.model)
+        self._camera_failed = False
+        self.node.rate_loop(cfg.camera_hz, self._render_tick, name="camera")
+
+    def _render_tick(self, _now_ns: int) -> None:
+        with self._snap_lock:
+            snap = self._snapshot
+        if snap is None or self._camera_failed:
+            return
+        data = self._camera_data
+        data.qpos[:], data.qvel[:], data.time = snap
+        mujoco.mj_forward(self.sim_model.model, data)
+        try:
+            if self._camera is None:  # the GL context belongs to this thread
+                self._camera = Camera(self.sim_model, self.cfg.camera_width, self.cfg.camera_height)
+            for view in self.cfg.camera_views:
+                frame = self._camera.render(data, view)
+                self._write_atomically(f"{view}_rgb.png", lambda p, f=frame: write_png(p, f.rgb))
+                self._write_atomically(f"{view}_depth.npy", lambda p, f=frame: np.save(p, f.depth))
+        except Exception as exc:  # noqa: BLE001 - no GL backend: stop rendering, keep simulating
+            self._camera_failed = True
+            self.node.count_error("camera_errors", "camera", exc)
+            self.node.log.error(f"camera disabled: {exc} (set MUJOCO_GL=egl or osmesa)")
+            return
+        self.camera_frames += 1
+
+    def _write_atomically(self, name: str, write) -> None:  # noqa: ANN001 - write(path)
+        tmp = self.camera_dir / f".{name}.tmp{Path(name).suffix}"
+        write(tmp)
+        os.replace(tmp, self.camera_dir / name)
 
     # -------------------------------------------------------------- input (Zenoh threads)
     def _enqueue(self, msg: object) -> None:
@@ -139,6 +197,9 @@ class SimService:
         else:
             self.sim.advance(self.pacer.steps_due(wall, self.sim.time))
         self.rtf.add(time.monotonic(), self.sim.time)
+        if self.cfg.camera_hz > 0:
+            with self._snap_lock:
+                self._snapshot = (self.sim.data.qpos.copy(), self.sim.data.qvel.copy(), self.sim.time)
         self._publish_state()
         if self.ticks % self.contact_every == 0:
             self._publish_contacts()
@@ -173,11 +234,12 @@ class SimService:
         return {"rtf_percent": int(round(100 * self.rtf.value())), "sim_time_ms": int(1000 * self.sim.time),
                 "physics_steps": self.sim.steps, "holding": int(self.commands.holding),
                 "command_timeouts": self.commands.timeouts, "lag_drops": self.pacer.lag_drops,
-                "instabilities": self.sim.instabilities, "wrenches_capped": self.sim.wrenches.capped}
+                "instabilities": self.sim.instabilities, "wrenches_capped": self.sim.wrenches.capped,
+                "camera_frames": self.camera_frames}
 
 
-def setup(node: Node, cfg: SimConfig) -> None:
-    SimService(node, cfg)
+def setup(node: Node, cfg: SimConfig) -> SimService:
+    return SimService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:
