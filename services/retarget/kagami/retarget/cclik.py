@@ -64,6 +64,9 @@ class StepResult:
     held: bool
     errors: dict[str, float] = field(default_factory=dict)
     """Position error |p_d - p| (m) per tracked descriptor, before the step."""
+    min_distance_after: float | None = None
+    """Exact minimum self-distance at the new posture among the pairs the guard checked (all pairs
+    that could be under the activation distance); None when none could (all farther)."""
 
 
 @dataclass
@@ -235,10 +238,12 @@ class CCLIK:
         qdd = (qd - self.qd) / dt
         self.q, self.qd = q_new, qd
         nearest = near.nearest()
+        after = self.exact_at_q
+        min_after = float(after.distance.min()) if len(after) else None
         return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, n_checked_pairs=len(near), nearest=nearest,
                           nearest_names=self.collision.pair_names(nearest.pair) if nearest else None,
                           clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,
-                          errors=errors)
+                          errors=errors, min_distance_after=min_after)
 
     # ------------------------------------------------------------ distances and the final guard
     def _near(self, within: float) -> NearPairs:

@@ -30,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="human frame origin: fixed at the first frame, or following the feet [follow]")
     p.add_argument("--profile-lengths", action="store_true",
                    help="scale with the profile's human limb lengths instead of the clip's own")
-    p.add_argument("--distance-every", type=int, default=1, help="exact self-distance every n-th frame [1]")
+    p.add_argument("--distance-every", type=int, default=1, help="independent exact all-pair self-distance every n-th frame [1]")
     return p
 
 

@@ -5,7 +5,8 @@ the same :class:`Retargeter` the service runs, one CCLIK step per frame, and mea
 
 - hand and elbow position error after scaling: |p_robot(q_k) - p_r(t_k)| per frame (mm);
 - joint-limit violations: frames x joints outside [q_min, q_max] (must be 0);
-- minimum self-distance over the clip: exact coal distance of every pair, every frame (mm);
+- minimum self-distance over the clip (mm): every frame, the exact coal distances the guard computed
+  for every pair that could be under the activation distance; every n-th frame, all pairs;
 - peak joint velocity (rad/s) and the retargeting rate (frames per second of compute).
 """
 
@@ -92,7 +93,8 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
     ``settle_s``: before the clip, hold its first frame this long (not measured), so the robot
     starts on the clip's first pose instead of catching up from its reference posture.
     ``measure_human``: scale with the clip's own median limb lengths instead of the profile's.
-    ``distance_every``: exact all-pair distances every n-th frame (1 = every frame).
+    ``distance_every``: independent exact all-pair distances every n-th frame (1 = every frame);
+    the other frames use the guard's exact distances of the pairs near enough to matter.
     """
     profile = robot.profile
     lengths = None
@@ -126,8 +128,14 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
             targets[k, desc_names.index(name)] = tgt.position
         pos = rt.solver.positions()
         positions[k] = [pos[n] for n in desc_names]
-        if profile.collision.enabled and robot.pairs and k % distance_every == 0:
-            min_d.append(float(all_distances(robot, full).min()))
+        if profile.collision.enabled and robot.pairs:
+            # the guard's exact distances at this posture cover every pair that could be under the
+            # activation distance; every n-th frame all pairs are checked independently as well
+            after = ref.result.min_distance_after if ref.result is not None else None
+            d = after if after is not None else profile.collision.activation_distance
+            if k % distance_every == 0:
+                d = min(d, float(all_distances(robot, full).min()))
+            min_d.append(d)
     return ClipResult(times=np.arange(T) / rate, names=profile.reference_joints, q=q, qd=qd, qdd=qdd,
                       descriptor_names=desc_names, targets=targets, positions=positions, step_s=step_s,
                       min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters())

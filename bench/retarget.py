@@ -1,0 +1,99 @@
+"""Retarget benchmark: CCLIK step time and retargeting quality on the shared mocap clips.
+
+Runs the service's pipeline (scaling + CCLIK + safety guard, all self-collision pairs of the
+profile) once per frame at 200 Hz on every BVH clip under ../shared/data/mocap (skipped when
+absent; a synthetic two-arm motion is timed instead) and prints one table: hand and elbow position
+error after scaling (p50/p95, mm), joint-limit violations, minimum exact self-distance over the
+clip, peak joint velocity, step time. Ends with
+``BENCH retarget step_ms_p50=... step_ms_p99=... limit_violations=... min_self_dist_mm=...
+hand_err_mm_p50=... hand_err_mm_p95=...``.
+
+    .venv/bin/python bench/retarget.py [--robot talos] [--rate 200] [--distance-every 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from kagami.retarget.clip import ClipResult, retarget_track
+from kagami.retarget.model import build_model
+from kagami.retarget.profile import load_profile
+
+REPO = Path(__file__).resolve().parents[1]
+MOCAP = REPO.parent / "shared" / "data" / "mocap"
+FPS_OVERRIDE = {"cmu": 60.0}  # the CMU header says 120 fps; the motion looks natural at ~60 (data README)
+
+
+def synthetic(rate: float, seconds: float = 5.0) -> tuple[tuple[str, ...], np.ndarray]:
+    """Two arms circling in front of the body (human frame), for timing when no clip is present."""
+    t = np.arange(int(seconds * rate)) / rate
+    names = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
+    pts = np.zeros((len(t), len(names), 3))
+    for side, y in ((0, 0.18), (1, -0.18)):
+        sh = np.array([0.0, y, 1.45])
+        phase = 2 * np.pi * 0.5 * t + side * np.pi
+        wrist = sh + np.stack([0.30 + 0.1 * np.cos(phase), np.full_like(t, y * 0.3), -0.25 + 0.15 * np.sin(phase)], 1)
+        elbow = sh + 0.5 * (wrist - sh) + np.array([-0.05, y * 0.2, -0.08])
+        pts[:, side] = sh
+        pts[:, 2 + side] = elbow
+        pts[:, 4 + side] = wrist
+    return names, pts
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", default="talos")
+    ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--distance-every", type=int, default=20,
+                    help="independent exact all-pair distance every n-th frame (the guard's own exact "
+                         "distances of near pairs are used on every frame)")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    profile = load_profile(args.robot)
+    robot = build_model(profile)
+    print(f"robot {profile.name}: {len(profile.ik_joints)} IK joints, {len(robot.pairs)} self-collision pairs, "
+          f"{args.rate:g} Hz, model built in {time.perf_counter() - t_start:.1f} s")
+
+    runs: list[tuple[str, ClipResult]] = []
+    clips = sorted(MOCAP.glob("**/*.bvh")) if MOCAP.is_dir() else []
+    if clips:
+        from kagami.perception.bvh import descriptor_track, load_bvh
+        for path in clips:
+            fps = FPS_OVERRIDE.get(path.parent.name)
+            track = descriptor_track(load_bvh(path, fps=fps), args.rate, anchor="follow")
+            runs.append((path.stem, retarget_track(robot, track.names, track.points, args.rate,
+                                                   distance_every=args.distance_every)))
+    else:
+        print(f"no mocap clips under {MOCAP} (skipped); timing a synthetic two-arm motion instead")
+        names, pts = synthetic(args.rate)
+        runs.append(("synthetic", retarget_track(robot, names, pts, args.rate, distance_every=args.distance_every)))
+
+    head = (f"{'clip':44s} {'frames':>6s} {'hand p50':>8s} {'hand p95':>8s} {'elb p50':>8s} {'elb p95':>8s} "
+            f"{'viol':>4s} {'min d mm':>8s} {'peak qd':>7s} {'step p50':>8s} {'step p99':>8s} {'guard':>5s}")
+    print(head)
+    print("-" * len(head))
+    for name, r in runs:
+        m = r.metrics()
+        print(f"{name[:44]:44s} {int(m['frames']):6d} {m['hand_err_mm_p50']:8.2f} {m['hand_err_mm_p95']:8.2f} "
+              f"{m['elbow_err_mm_p50']:8.2f} {m['elbow_err_mm_p95']:8.2f} {int(m['limit_violations']):4d} "
+              f"{m['min_self_dist_mm']:8.2f} {m['peak_qd']:7.2f} {m['step_ms_p50']:8.3f} {m['step_ms_p99']:8.3f} "
+              f"{int(m['guard_acts']):5d}")
+    steps = np.concatenate([r.step_s for _, r in runs]) * 1e3
+    hand = np.concatenate([r.errors(("left_wrist", "right_wrist")) for _, r in runs]) * 1e3
+    viol = sum(r.limit_violations for _, r in runs)
+    min_d = min(float(np.min(r.min_distance)) for _, r in runs if len(r.min_distance)) * 1e3
+    print(f"all: {len(steps)} steps, step ms p50 {np.median(steps):.3f} p95 {np.percentile(steps, 95):.3f} "
+          f"p99 {np.percentile(steps, 99):.3f}; total {time.perf_counter() - t_start:.1f} s")
+    print(f"BENCH retarget step_ms_p50={np.median(steps):.3f} step_ms_p99={np.percentile(steps, 99):.3f} "
+          f"limit_violations={viol} min_self_dist_mm={min_d:.2f} hand_err_mm_p50={np.median(hand):.2f} "
+          f"hand_err_mm_p95={np.percentile(hand, 95):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
