@@ -110,6 +110,14 @@ def test_mass_matrix_and_gravity_match_pinocchio(robot, seed):
     np.testing.assert_allclose(M[np.ix_(d, d)], Mp[np.ix_(idx, idx)], atol=1e-6, rtol=1e-5)
     g = pin.computeGeneralizedGravity(rm.model, pd, qp)
     np.testing.assert_allclose(data.qfrc_bias[d], g[idx], atol=1e-6, rtol=1e-5)
+    # Coriolis/centrifugal + gravity at a velocity: MuJoCo's bias force == Pinocchio's RNEA(q, v, 0)
+    v = rng.uniform(-2.0, 2.0, len(q))
+    data.qvel[sim.dof_adr] = v
+    mujoco.mj_forward(sim.model, data)
+    vp = np.zeros(rm.model.nv)
+    vp[idx] = v
+    np.testing.assert_allclose(data.qfrc_bias[d], pin.rnea(rm.model, pd, qp, vp, np.zeros(rm.model.nv))[idx],
+                               atol=1e-6, rtol=1e-5)
 
 
 def test_scene_adds_objects_that_rest_on_the_table(profile):
