@@ -221,3 +221,21 @@ def test_robot_without_head_ignores_head_pose():
         ref = rt.process(_frame(k, HUMAN, head_valid=True, head_pan=0.7, head_tilt=0.3))
     assert ref is not None and not ref.held
     assert ref.names == icub.profile.reference_joints and len(ref.names) == 17
+
+
+def test_orientation_task_holds_the_reference_orientation(talos):
+    import pinocchio as pin
+    from dataclasses import replace
+    prof = talos.profile
+    descs = tuple(replace(d, orientation=True) if d.name == "left_wrist" else d for d in prof.descriptors)
+    robot = replace(talos, profile=replace(prof, descriptors=descs))
+    s = CCLIK(robot)
+    fid = robot.frame_id("arm_left_7_link")
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, s.q)
+    r0 = data.oMf[fid].rotation.copy()
+    goal = s.positions()["left_wrist"] + np.array([0.1, 0.05, 0.1])
+    run(s, {"left_wrist": still(goal)}, 500)
+    pin.framesForwardKinematics(robot.model, data, s.q)
+    assert np.linalg.norm(pin.log3(data.oMf[fid].rotation @ r0.T)) < 0.02
+    assert np.linalg.norm(data.oMf[fid].translation - goal) < 3e-3

@@ -103,3 +103,25 @@ def test_profile_from_path_and_validation(tmp_path):
         load_profile(_write(tmp_path, base + "\n[[["))
     with pytest.raises(ProfileError, match="unknown gains"):
         load_profile(_write(tmp_path, base.replace("[gains]", "[gains]\nlamda = 1.0")))
+
+
+def test_fitted_capsule_contains_its_points():
+    from kagami.retarget.model import fit_capsule
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(400, 3)) * np.array([0.02, 0.03, 0.15]) + np.array([0.1, -0.2, 0.3])
+    centre, axis, radius, half = fit_capsule(pts)
+    rel = pts - centre
+    t = np.clip(rel @ axis, -half, half)
+    dist = np.linalg.norm(rel - np.outer(t, axis), axis=1)
+    assert np.all(dist <= radius + 1e-9)
+    assert abs(axis[2]) > 0.9  # along the long direction
+
+
+def test_capsule_profile_builds_capsules():
+    import coal
+    from dataclasses import replace
+    p = load_profile("icub")
+    rm = build_model(replace(p, collision=replace(p.collision, geometry="capsule")))
+    assert all(isinstance(o.geometry, coal.Capsule) for o in rm.collision_model.geometryObjects
+               if not isinstance(o.geometry, (coal.Box, coal.Sphere, coal.Cylinder)))
+    assert all_distances(rm, rm.q_reference).min() > p.collision.safety_margin

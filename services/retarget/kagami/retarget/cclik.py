@@ -96,6 +96,7 @@ class CCLIK:
         self.lo_clamp = robot.lower + margin
         self.hi_clamp = robot.upper - margin
         self.vmax_ik = np.array([self.profile.velocity_limits[j] for j in self.profile.ik_joints])
+        self._zero_ik = np.zeros(len(self.ik))
         self.collision = SelfCollision(robot, self.ik)
         self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation, d.weight)
                       for d in self.profile.descriptors]
@@ -138,8 +139,11 @@ class CCLIK:
         g = self.gains
         dd = self.collision.gradients(self.data, near)
         grad_f = wt.collision_potential_derivative(near.distance, g.rho, g.alpha, g.beta)[:, None] * dd
-        prev = np.array([self.prev_grad_f.get(int(k), np.zeros(len(self.ik))) for k in near.pairs]).reshape(grad_f.shape)
-        self.prev_grad_f = {int(k): row for k, row in zip(near.pairs, grad_f)}
+        zero = self._zero_ik
+        prev_map = self.prev_grad_f
+        keys = near.pairs.tolist()
+        prev = np.array([prev_map.get(k, zero) for k in keys]).reshape(grad_f.shape)
+        self.prev_grad_f = dict(zip(keys, grad_f))
         return wt.switched_weights(grad_f, prev), dd
 
     # ------------------------------------------------------------ the step
@@ -197,7 +201,7 @@ class CCLIK:
         act = self.profile.collision.activation_distance
         near = self._near(act) if self.profile.collision.enabled else EMPTY
         w_col, dd = self._collision_weights(near)
-        w = wt.composite_weights(w_jl, list(w_col))
+        w = wt.composite_weights(w_jl, w_col)
         if selected is not None:
             w = np.where(self.chain[selected], w, w * g.selection_hold_weight)
 

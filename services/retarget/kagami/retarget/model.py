@@ -86,7 +86,7 @@ def _to_hull(obj: pin.GeometryObject) -> None:
 
 def _vertices(geo: coal.CollisionGeometry) -> np.ndarray | None:
     if isinstance(geo, coal.BVHModelBase):
-        return np.array([geo.vertices(i) for i in range(geo.num_vertices)], dtype=float)
+        return np.asarray(geo.vertices(), dtype=float).reshape(-1, 3)
     if isinstance(geo, coal.ConvexBase):
         return np.asarray(geo.points(), dtype=float).reshape(-1, 3)
     return None

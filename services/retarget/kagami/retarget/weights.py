@@ -52,11 +52,11 @@ def composite_index(n_pairs: int) -> float:
     return 1.0 / (n_pairs + 1)
 
 
-def composite_weights(w_jl: np.ndarray, w_col_pairs: list[np.ndarray]) -> np.ndarray:
+def composite_weights(w_jl: np.ndarray, w_col_pairs: list[np.ndarray] | np.ndarray) -> np.ndarray:
     """W = a W_JL + (1 - a) W_COL, W_COL = (1/N_c) Σ_j W_COL_j (Eqs. 16-17); W_COL = I when N_c = 0."""
     n = len(w_col_pairs)
     if n == 0:
         return w_jl.copy()
     a = composite_index(n)
-    w_col = np.sum(w_col_pairs, axis=0) / n
+    w_col = np.sum(np.asarray(w_col_pairs), axis=0) / n
     return a * w_jl + (1.0 - a) * w_col
