@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,10 +53,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--distance-every", type=int, default=20,
                     help="independent exact all-pair distance every n-th frame (the guard's own exact "
                          "distances of near pairs are used on every frame)")
+    ap.add_argument("--velocity-scale", type=float, default=1.0,
+                    help="multiply the profile's joint velocity limits (what-if: how much error is velocity saturation)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     profile = load_profile(args.robot)
     robot = build_model(profile)
+    if args.velocity_scale != 1.0:
+        profile = replace(profile, velocity_limits={k: v * args.velocity_scale for k, v in profile.velocity_limits.items()})
+        robot = replace(robot, profile=profile)
+        print(f"velocity limits x{args.velocity_scale:g} (what-if run, not the robot's real limits)")
     print(f"robot {profile.name}: {len(profile.ik_joints)} IK joints, {len(robot.pairs)} self-collision pairs, "
           f"{args.rate:g} Hz, model built in {time.perf_counter() - t_start:.1f} s")
 
