@@ -91,14 +91,16 @@ def main(argv: list[str] | None = None) -> int:
               f"{m['min_self_dist_mm']:8.2f} {m['peak_qd']:7.2f} {m['step_ms_p50']:8.3f} {m['step_ms_p99']:8.3f} "
               f"{int(m['guard_acts']):5d}")
     steps = np.concatenate([r.step_s for _, r in runs]) * 1e3
+    cpu = np.concatenate([r.step_cpu_s for _, r in runs]) * 1e3
     hand = np.concatenate([r.errors(("left_wrist", "right_wrist")) for _, r in runs]) * 1e3
     viol = sum(r.limit_violations for _, r in runs)
     min_d = min(float(np.min(r.min_distance)) for _, r in runs if len(r.min_distance)) * 1e3
     print(f"all: {len(steps)} steps, step ms p50 {np.median(steps):.3f} p95 {np.percentile(steps, 95):.3f} "
-          f"p99 {np.percentile(steps, 99):.3f}; total {time.perf_counter() - t_start:.1f} s")
+          f"p99 {np.percentile(steps, 99):.3f} (wall); CPU p50 {np.median(cpu):.3f} p99 {np.percentile(cpu, 99):.3f}; "
+          f"total {time.perf_counter() - t_start:.1f} s")
     print(f"BENCH retarget step_ms_p50={np.median(steps):.3f} step_ms_p99={np.percentile(steps, 99):.3f} "
           f"limit_violations={viol} min_self_dist_mm={min_d:.2f} hand_err_mm_p50={np.median(hand):.2f} "
-          f"hand_err_mm_p95={np.percentile(hand, 95):.2f}")
+          f"hand_err_mm_p95={np.percentile(hand, 95):.2f} step_cpu_ms_p50={np.median(cpu):.3f}")
     return 0
 
 

@@ -43,6 +43,9 @@ class ClipResult:
     positions: np.ndarray
     """T x D x 3 robot descriptor positions after each step."""
     step_s: np.ndarray
+    """Wall-clock time of each frame's pipeline step (s)."""
+    step_cpu_s: np.ndarray
+    """Thread CPU time of each step (s): what the step costs without preemption by other processes."""
     min_distance: np.ndarray
     """T exact minimum self-distance per frame (m)."""
     limit_violations: int
@@ -66,6 +69,7 @@ class ClipResult:
             "min_self_dist_mm": float(np.min(self.min_distance) * 1e3) if len(self.min_distance) else float("nan"),
             "peak_qd": float(np.max(np.abs(self.qd))) if len(self.qd) else 0.0,
             "step_ms_p50": float(np.median(self.step_s) * 1e3), "step_ms_p99": float(np.percentile(self.step_s, 99) * 1e3),
+            "step_cpu_ms_p50": float(np.median(self.step_cpu_s) * 1e3),
             "frames_per_s": float(len(self.step_s) / max(np.sum(self.step_s), 1e-12)),
             "guard_acts": float(self.counters.get("collision_guard_acts", 0)),
             "limit_clamps": float(self.counters.get("limit_clamps", 0)),
@@ -109,6 +113,7 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
     targets = np.full((T, D, 3), np.nan)
     positions = np.zeros((T, D, 3))
     step_s = np.zeros(T)
+    step_cpu = np.zeros(T)
     min_d = []
     violations = 0
     lo, hi = robot.lower, robot.upper
@@ -117,9 +122,9 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
         for frame in task_frames(names, np.repeat(points[:1], n_settle, axis=0), rate):
             rt.process(frame)
     for k, frame in enumerate(task_frames(names, points, rate, start=n_settle)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         ref = rt.process(frame)
-        step_s[k] = time.perf_counter() - t0
+        step_s[k], step_cpu[k] = time.perf_counter() - t0, time.thread_time() - c0
         assert ref is not None
         q[k], qd[k], qdd[k] = ref.q, ref.qd, ref.qdd
         full = rt.solver.q
@@ -138,4 +143,5 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
             min_d.append(d)
     return ClipResult(times=np.arange(T) / rate, names=profile.reference_joints, q=q, qd=qd, qdd=qdd,
                       descriptor_names=desc_names, targets=targets, positions=positions, step_s=step_s,
+                      step_cpu_s=step_cpu,
                       min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters())
