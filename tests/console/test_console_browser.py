@@ -82,12 +82,64 @@ def robot_motion(bus, stop: threading.Event) -> None:
         k += 1
 
 
+def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_dir: Path, pages: list) -> None:
+    """Type a command, see its parse; type a bad one, see the rejection; press the e-stop, see the
+    mode change; screenshots of every tab."""
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    pages.append(page)
+    t0 = time.monotonic()
+    page.goto(url)
+    page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
+    print(f"page ready in {time.monotonic() - t0:.1f} s")
+    command = page.locator("xpath=//label[normalize-space()='Command']/ancestor::div[.//input][1]//input")
+    command.fill("open left hand")
+    page.get_by_role("button", name="Send").click()
+    parsed = page.locator('.history-entry[data-status="parsed"]')
+    parsed.wait_for(timeout=20_000)
+    assert "open left hand" in parsed.first.inner_text()
+    if stand_in:
+        assert "open the left hand" in parsed.first.inner_text()
+    command.fill("dance the tango")
+    page.get_by_role("button", name="Send").click()
+    rejected = page.locator('.history-entry[data-status="rejected"]')
+    rejected.wait_for(timeout=20_000)
+    assert "rejected" in rejected.first.inner_text()
+    print(f"parse and rejection shown {time.monotonic() - t0:.1f} s after page load", flush=True)
+    page.get_by_role("button", name="EMERGENCY STOP").click()
+    servo.commands.wait_for(lambda c: c.action == "estop", timeout=20)
+    page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=20_000)
+    assert page.locator("#mode-badge").inner_text().strip() == "E-STOP LATCHED"
+    time.sleep(1.0)  # let the scene draw a few frames
+    shot = artifacts_dir / "console.png"
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000
+    print(f"e-stop shown, screenshot at {time.monotonic() - t0:.1f} s", flush=True)
+    page.get_by_role("tab", name="Services").click()
+    page.locator('tr[data-service="console"][data-state="ok"]').wait_for(timeout=20_000)
+    page.screenshot(path=str(artifacts_dir / "console-services.png"))
+    print(f"services tab at {time.monotonic() - t0:.1f} s", flush=True)
+
+
+def second_browser(browser, url: str, first, pages: list) -> None:
+    """Another browser (its own chromium process) watching at the same time sees the same state."""
+    page = browser.new_page(viewport={"width": 800, "height": 600})
+    pages.append(page)
+    page.goto(url)
+    page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=60_000)
+    page.locator('.history-entry[data-status="rejected"]').wait_for(timeout=20_000)
+    page.locator('.history-entry[data-status="parsed"]').wait_for(timeout=20_000)
+    assert first.locator('#mode-badge[data-mode="estop"]').count() == 1  # the first is still there
+
+
 def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
     if not CHROMIUM.exists():
         pytest.skip("Debian chromium not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
+    t_start = time.monotonic()
     console, url = start_console()
+    print(f"console up in {time.monotonic() - t_start:.1f} s", flush=True)
     speech = speech_or_stand_in(bus)
+    print(f"speech {'stand-in' if speech is None else 'service'} ready at {time.monotonic() - t_start:.1f} s", flush=True)
     stand_in = speech is None
     if stand_in:  # stand-in for the speech process: answer utterances on the bus
         replies = bus.publisher("speech/command", SpeechCommand)
@@ -105,37 +157,28 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
     stop = threading.Event()
     mover = threading.Thread(target=robot_motion, args=(bus, stop), daemon=True)
     mover.start()
+    pages: list = []
     try:
         with playwright.sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
-            page = browser.new_page(viewport={"width": 1500, "height": 950})
-            page.goto(url)
-            page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
-            command = page.locator("xpath=//label[normalize-space()='Command']/ancestor::div[.//input][1]//input")
-            command.fill("open left hand")
-            page.get_by_role("button", name="Send").click()
-            parsed = page.locator('.history-entry[data-status="parsed"]')
-            parsed.wait_for(timeout=20_000)
-            assert "open left hand" in parsed.first.inner_text()
-            if stand_in:
-                assert "open the left hand" in parsed.first.inner_text()
-            command.fill("dance the tango")
-            page.get_by_role("button", name="Send").click()
-            rejected = page.locator('.history-entry[data-status="rejected"]')
-            rejected.wait_for(timeout=20_000)
-            assert "rejected" in rejected.first.inner_text()
-            page.get_by_role("button", name="EMERGENCY STOP").click()
-            servo.commands.wait_for(lambda c: c.action == "estop", timeout=20)
-            page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=20_000)
-            assert page.locator("#mode-badge").inner_text().strip() == "E-STOP LATCHED"
-            time.sleep(1.0)  # let the scene draw a few frames
-            shot = artifacts_dir / "console.png"
-            page.screenshot(path=str(shot))
-            page.get_by_role("tab", name="Services").click()
-            page.locator('tr[data-service="console"][data-state="ok"]').wait_for(timeout=20_000)
-            page.screenshot(path=str(artifacts_dir / "console-services.png"))
-            browser.close()
-        assert shot.stat().st_size > 10_000
+            other = None
+            try:
+                operate(browser, url, servo, stand_in, artifacts_dir, pages)
+                # two browser processes: pages of one chromium share its software GPU and starve
+                other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
+                second_browser(other, url, pages[0], pages)
+                print(f"second browser done at {time.monotonic() - t_start:.1f} s", flush=True)
+            except Exception:
+                for i, pg in enumerate(pages):  # what the browser showed when it failed
+                    pg.screenshot(path=str(artifacts_dir / f"console-failed-{i}.png"))
+                    (artifacts_dir / f"console-failed-{i}.html").write_text(pg.content())
+                (artifacts_dir / "console-failed.log").write_text(
+                    console.output() + ("\n--- speech ---\n" + speech.output() if speech else ""))
+                raise
+            finally:
+                browser.close()
+                if other is not None:
+                    other.close()
     finally:
         stop.set()
         servo.stop.set()

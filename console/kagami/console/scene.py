@@ -73,8 +73,8 @@ class _Body:
         self._lit = set(names) & set(self.meshes)
 
     def visible(self, flag: bool) -> None:
-        for f in self.frames.values():
-            f.visible = flag
+        for m in self.meshes.values():
+            m.visible = flag
 
 
 class RobotScene:
@@ -101,8 +101,11 @@ class RobotScene:
             for name in robot.maps:
                 self._targets[name] = server.scene.add_icosphere(f"/targets/{name}", radius=0.02, color=TARGET_RGB,
                                                                  opacity=0.8, visible=False)
-        if self.ghost is not None:
+        if self.ghost is not None:  # hidden until the first JointReference arrives
             self.ghost.pose(robot.poser.placements(robot.q_reference))  # type: ignore[union-attr]
+            self.ghost.visible(False)
+        self._ghost_wanted = True
+        self._ghost_seen = False
         if self.body is not None:
             self.body.pose(robot.poser.placements(robot.q_reference))  # type: ignore[union-attr]
 
@@ -111,11 +114,19 @@ class RobotScene:
         return self.body.pose(placements) if self.body else 0
 
     def pose_ghost(self, placements: np.ndarray) -> int:
-        return self.ghost.pose(placements) if self.ghost else 0
+        if self.ghost is None:
+            return 0
+        if not self._ghost_seen:
+            self._ghost_seen = True
+            self.ghost.visible(self._ghost_wanted)
+        return self.ghost.pose(placements)
 
     def show_ghost(self, flag: bool) -> None:
-        if self.ghost:
-            self.ghost.visible(flag)
+        """Show or hide the ghost (it stays hidden until a reference has arrived)."""
+        if self.ghost and flag != self._ghost_wanted:
+            self._ghost_wanted = flag
+            if self._ghost_seen:
+                self.ghost.visible(flag)
 
     def highlight(self, h: PairHighlight | None, link_positions: dict[str, np.ndarray] | None) -> None:
         if self.body is None:

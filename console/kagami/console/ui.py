@@ -6,6 +6,7 @@ side); a ValueError it raises is shown to the operator next to the control, neve
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Protocol
 
@@ -29,6 +30,9 @@ class Operator(Protocol):
     def source(self, action: str, source: str, item: str) -> str: ...
     def push(self, spec: PushSpec) -> str: ...
 
+
+TEXT_SETTLE_S = 0.4
+"""How long Send waits for a typed text still in flight from the browser."""
 
 WARN = "⚠"
 """An Operator confirmation starting with this is shown as a warning (sent, but nobody listens)."""
@@ -126,6 +130,11 @@ class ConsoleUi:
             self._set(where, self._note(render.escape(str(exc)), ok=False))
 
     def _say(self) -> None:
+        # the browser throttles text updates (50 ms) but not clicks: a click right after typing can
+        # arrive first, so give the text a moment before calling the box empty
+        deadline = time.monotonic() + TEXT_SETTLE_S
+        while not str(self.command.value).strip() and time.monotonic() < deadline:
+            time.sleep(0.02)
         text = str(self.command.value)
         try:
             msg = self.op.say(text)
