@@ -239,3 +239,23 @@ def test_orientation_task_holds_the_reference_orientation(talos):
     pin.framesForwardKinematics(robot.model, data, s.q)
     assert np.linalg.norm(pin.log3(data.oMf[fid].rotation @ r0.T)) < 0.02
     assert np.linalg.norm(data.oMf[fid].translation - goal) < 3e-3
+
+
+def test_guard_alone_prevents_penetration_and_counts(talos):
+    """With the collision weights switched off (ρ ≈ 0) only the final guard protects: it must act."""
+    from dataclasses import replace
+    s = CCLIK(talos, gains=replace(talos.profile.gains, rho=1e-12))
+    margin = talos.profile.collision.safety_margin
+    p0 = s.positions()
+    centre = 0.5 * (p0["left_wrist"] + p0["right_wrist"]) + np.array([0.3, 0.0, 0.2])
+    targets = {"left_wrist": still(centre + np.array([0.0, -0.2, 0.0])),
+               "right_wrist": still(centre + np.array([0.0, 0.2, 0.0]))}
+    worst = np.inf
+    acts = 0
+    for k in range(500):
+        r = s.step(targets, DT)
+        acts += r.guard_acted
+        if (r.guard_acted and acts % 4 == 1) or k % 50 == 0:
+            worst = min(worst, all_distances(talos, r.q).min())
+    assert s.counters.collision_guard_acts > 0
+    assert worst >= margin - 1e-6

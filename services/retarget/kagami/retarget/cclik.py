@@ -19,8 +19,10 @@ Safety beyond the paper, in this order, each counted when it acts:
 4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
    end below the safety margin (or closer than it already is, when it starts inside it), the step is
    corrected along that pair's distance gradient, then shrunk by halves down to zero if needed.
-   Pairs beyond the activation distance are skipped only when a bound on how far any point can move
-   in this step (Σ|Δq_i|·R_i, R_i = reach of joint i) proves they cannot get below the margin.
+   A pair is skipped only when its distance lower bound (the last exact distance minus
+   Σ|Δq_i|·R_i(g) over the joints moving one of its geometries, see :mod:`collision`) proves it
+   stays beyond the activation distance; the exact distances computed here at the new posture are
+   reused by the next step.
 """
 
 from __future__ import annotations
@@ -90,7 +92,6 @@ class CCLIK:
         self.check_data = self.model.createData()
         self.ik = robot.indices(self.profile.ik_joints)
         self.head = robot.indices(self.profile.head_joints.joints)
-        self.moving = np.concatenate([self.ik, self.head])
         margin = self.profile.position_margin
         self.lo_ik, self.hi_ik = robot.lower[self.ik], robot.upper[self.ik]
         self.lo_clamp = robot.lower + margin
