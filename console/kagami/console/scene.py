@@ -50,18 +50,18 @@ class _Body:
         self._lit: set[str] = set()
 
     def pose(self, placements: np.ndarray) -> int:
-        """Move the frames whose placement changed; returns how many moved."""
-        moved = 0
-        for name, gi in zip(self.parts, self.index):
-            p = placements[gi]
-            if self._last is not None and np.max(np.abs(self._last[gi] - p)) < POSE_EPS:
-                continue
-            frame = self.frames[name]
-            frame.wxyz = p[:4]
-            frame.position = p[4:]
-            moved += 1
-        self._last = placements.copy()
-        return moved
+        """Move the frames whose placement changed (one vectorized test); returns how many moved."""
+        p = placements[self.index]
+        if self._last is None:
+            moved = np.ones(len(p), bool)
+        else:
+            moved = np.abs(p - self._last).max(axis=1) >= POSE_EPS
+        for i in np.flatnonzero(moved):
+            frame = self.frames[self.parts[i]]
+            frame.wxyz = p[i, :4]
+            frame.position = p[i, 4:]
+        self._last = p.copy()
+        return int(moved.sum())
 
     def light(self, names: set[str]) -> None:
         """Colour the named parts red, restore the others."""
