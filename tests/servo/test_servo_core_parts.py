@@ -237,10 +237,16 @@ def test_transformer_inverts_the_unit(strategy, kf):
             transform(p, tau_d, q, qd, strategy="velocity")
 
 
-def test_transformer_lead_predicts_position():
+def test_transformer_predicts_the_hold_interval():
     p = _unit()
     pos, _ = transform(p, np.zeros(3), np.zeros(3), np.ones(3), strategy="velocity", age_s=0.001, lead_s=0.002)
     np.testing.assert_allclose(pos, [0.003] * 3)
+    rng = np.random.default_rng(2)
+    tau_d, q, qd, qdd = rng.uniform(-20, 20, 3), rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(-9, 9, 3)
+    h = 0.0025
+    pos, vel = transform(p, tau_d, q, qd, strategy="position", lead_s=h, qdd=qdd)
+    q_h, v_h = q + qd * h + 0.5 * qdd * h * h, qd + qdd * h
+    np.testing.assert_allclose(unit_torque(p, pos, vel, q_h, v_h), tau_d, atol=1e-9)  # τ_d at the predicted state
 
 
 def test_unit_params_file_roundtrip(tmp_path):

@@ -5,8 +5,9 @@ servo loads (paper Section VIII: the transformer "has to be identified previousl
 Procedure: wait for ``robot/state``; hold the current posture for ``--settle`` s; excite every
 servo joint at once with independent random steps of position offset and velocity command
 (:func:`kagami.servo.identify.excitation`), one command per received state; pair every state with
-the command in effect by arrival/send time, keeping only states preceded by ``--window`` s of a
-constant command (:func:`pair_samples`); hold the start posture again; fit each joint
+the command in effect — exactly, by the command trace the robot's state carries as its header
+origin, or else by arrival/send time keeping only states preceded by ``--window`` s of a constant
+command (:func:`pair_samples`); hold the start posture again; fit each joint
 (:func:`kagami.servo.identify.fit_unit`) on the measured actuator torque. ``--compare-profile``
 prints the profile's actuator values beside the fit (for checking against a sim; never used by the
 fit).
@@ -64,27 +65,37 @@ class StateInbox:
             return items
 
 
-def pair_samples(commands: list[tuple[int, np.ndarray, np.ndarray, bool]],
-                 states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
-                 window_ns: int) -> list[tuple[np.ndarray, ...]]:
-    """Pair each state with the command in effect, by arrival and send times (one host clock).
+Command = tuple[int, int, np.ndarray, np.ndarray, bool]
+"""(send time ns, header seq, position, velocity, is an excitation command)."""
+State = tuple[int, object, np.ndarray, np.ndarray, np.ndarray]
+"""(receive time ns, header origin, q, q̇, τ)."""
 
-    A state received at t is used only when every command sent in [t − window, t] is the same
-    (so whichever of them the robot applied, it is that one) and it was an excitation command.
+
+def pair_samples(commands: list[Command], states: list[State], source: str, window_ns: int) -> list[tuple[np.ndarray, ...]]:
+    """Pair each state with the command in effect when it was measured.
+
+    Exact when the robot stamps its state with the trace of the command it was applying (header
+    origin = our command's source and seq, as the sim does). Otherwise by time on this host's
+    clock: a state received at t is used only when every command sent in [t − window, t] is the
+    same, so whichever of them the robot applied, it is that one. Only excitation commands count.
     """
+    by_seq = {c[1]: c for c in commands}
     send_t = np.array([c[0] for c in commands])
     rows = []
-    for t, q, qd, tau in states:
+    for t, origin, q, qd, tau in states:
+        if origin is not None and getattr(origin, "source", None) == source:
+            ref = by_seq.get(origin.seq)  # type: ignore[attr-defined]
+            if ref is not None and ref[4]:
+                rows.append((ref[2], ref[3], q, qd, tau))
+            continue
         hi = int(np.searchsorted(send_t, t, side="right")) - 1
         lo = int(np.searchsorted(send_t, t - window_ns, side="left")) - 1
-        if lo < 0 or hi < 0:
+        if lo < 0 or hi < 0 or not commands[hi][4]:
             continue
         ref = commands[hi]
-        if not ref[3]:
-            continue
-        if all(np.array_equal(commands[j][1], ref[1]) and np.array_equal(commands[j][2], ref[2])
+        if all(np.array_equal(commands[j][2], ref[2]) and np.array_equal(commands[j][3], ref[3])
                for j in range(lo, hi)):
-            rows.append((ref[1], ref[2], q, qd, tau))
+            rows.append((ref[2], ref[3], q, qd, tau))
     return rows
 
 
@@ -103,6 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--seed", type=int, default=0, help="random seed of the excitation [default: 0]")
     ident.add_argument("--window", type=float, default=0.012,
                        help="a state is used only if the command was constant this long before it, s [default: 0.012]")
+    ident.add_argument("--wait", type=float, default=10.0, help="how long to wait for the robot state, s [default: 10]")
     ident.add_argument("--rate", type=float, default=200.0, help="expected robot state rate, Hz [default: 200]")
     ident.add_argument("--compare-profile", action="store_true",
                        help="print the profile's actuator parameters beside the fit (sim check)")
@@ -131,9 +143,9 @@ def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: P
     inbox = StateInbox()
     node.subscribe("robot/state", JointState, inbox.add)
     pub = node.publisher("robot/command", JointCommand)
-    first = inbox.next(10.0)
+    first = inbox.next(args.wait)
     if first is None:
-        print(f"kagami servo identify: no robot state on {node.robot}/robot/state within 10 s "
+        print(f"kagami servo identify: no robot state on kagami/{node.robot}/robot/state within {args.wait:g} s "
               "(is the sim or robot running? is --robot right?)", file=sys.stderr)
         return EXIT_ERROR
     if not pub.wait_matched(10.0):
@@ -150,8 +162,8 @@ def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: P
     excite = np.zeros(len(plan_q), dtype=bool)
     excite[settle:settle + len(ex.q_c)] = True
     inbox.drain()
-    commands: list[tuple[int, np.ndarray, np.ndarray, bool]] = []
-    states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    commands: list[Command] = []
+    states: list[State] = []
     print(f"identifying {len(names)} joints: {args.duration:.0f} s of excitation ...", file=sys.stderr)
     for k in range(len(plan_q)):
         got = inbox.next(2.0)
@@ -161,11 +173,11 @@ def run_identify(node: Node, robot: ServoRobot, args: argparse.Namespace, out: P
         batch = [got, *inbox.drain()]
         for msg, recv in batch:
             q, qd, tau = _positions(msg, names)
-            states.append((recv, q, qd, tau))
-        pub.put(JointCommand(header=pub.header(batch[-1][0].header.trace()), names=names,
-                             position=plan_q[k].tolist(), velocity=plan_qd[k].tolist()))
-        commands.append((time.monotonic_ns(), plan_q[k], plan_qd[k], bool(excite[k])))
-    rows = pair_samples(commands, states, int(args.window * 1e9))
+            states.append((recv, msg.header.origin, q, qd, tau))
+        header = pub.header()  # no origin: the robot's state then carries this command's own trace
+        pub.put(JointCommand(header=header, names=names, position=plan_q[k].tolist(), velocity=plan_qd[k].tolist()))
+        commands.append((time.monotonic_ns(), header.seq, plan_q[k], plan_qd[k], bool(excite[k])))
+    rows = pair_samples(commands, states, node.service_id, int(args.window * 1e9))
     if len(rows) < 100:
         print(f"kagami servo identify: only {len(rows)} usable samples", file=sys.stderr)
         return EXIT_ERROR

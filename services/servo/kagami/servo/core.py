@@ -33,9 +33,12 @@ from .dynamics import Dynamics
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
 from .safety import Limits, all_finite, clamp_reference, saturate_torque
+from .timing import TickGrid
 from .transformer import Strategy, UnitParams, transform
 
 
+ACC_PREDICT_MAX = 50.0
+"""rad/s²: bound on the acceleration used to predict the hold interval."""
 FRICTION_EPS = 0.02
 """rad/s: velocity scale of the smoothed Coulomb friction sign."""
 
@@ -53,7 +56,11 @@ class CoreConfig:
     contact_threshold: float = 8.0
     contact_release: float = 4.0
     contact_ticks: int = 3
-    lead_s: float = 0.0075
+    lead_s: float = 0.005
+    adaptive_lead: bool = True
+    predict_acceleration: bool = True
+    robot_period_s: float = 0.005
+    unit_delay_s: float = 0.001
     strategy: Strategy | None = None
     auto_start: bool = True
     friction_model: bool = True
@@ -121,6 +128,8 @@ class ServoCore:
         self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
         self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
         self.mode = modes.ModeState(auto_start=cfg.auto_start)
+        self.grid = TickGrid(cfg.robot_period_s, cfg.lead_s, unit_delay_s=cfg.unit_delay_s)
+        self.lead_s = cfg.lead_s
         self._state_map = NameMap(self.names, allow_extra=True)
         self._ref_map = NameMap(self.names, allow_extra=False)
         self._lock = threading.Lock()
@@ -154,6 +163,7 @@ class ServoCore:
                 self.stats["state_rejected"] += 1
                 raise ValueError("robot state out of order (stamp not newer than the last one)")
             self._state = s
+            self.grid.observe(stamp_ns, recv_ns)
 
     def on_reference(self, names: list[str], q: list[float], qd: list[float], qdd: list[float], *, source: str,
                      seq: int, stamp_ns: int, recv_ns: int, trace: Any = None) -> None:
@@ -258,7 +268,8 @@ class ServoCore:
         elif mode == "floating":
             # gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
             # pushed arm comes to rest instead of coasting into its limits
-            tau = gravity_compensation(t.g) - self.cfg.floating_damping * (t.H @ s.qd)
+            alpha = -self.cfg.floating_damping * s.qd
+            tau = gravity_compensation(t.g) + t.H @ alpha
             trace = s.trace
         else:  # halted: hold the posture at halt time (or at start-up), zero velocity
             if self._hold is None:
@@ -267,9 +278,16 @@ class ServoCore:
             alpha = resolved_acceleration(self.gains, self._hold, zero, zero, s.q, s.qd)
             tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(self._hold, zero, s.q, s.qd)
             trace = s.trace
+        tau_raw = tau
         tau, nsat = saturate_torque(self.limits, tau)
+        nsat_mask = tau != tau_raw
         self.stats["torque_saturated"] += int(nsat > 0)
-        pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, lead_s=self.cfg.lead_s)
+        self.lead_s = self.grid.horizon_s(s.stamp_ns, now_ns) if self.cfg.adaptive_lead else self.cfg.lead_s
+        # the acceleration the rigid-body part of the torque asks for is α itself (Eq. 20 with the
+        # friction feed-forward cancelling friction); bounded, and never through a saturated joint
+        qdd = np.where(nsat_mask, 0.0, np.clip(alpha, -ACC_PREDICT_MAX, ACC_PREDICT_MAX)) \
+            if self.cfg.predict_acceleration else None
+        pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, lead_s=self.lead_s, qdd=qdd)
         if not all_finite(pos, vel, tau):
             self.stats["nonfinite_holds"] += 1
             before = self.mode

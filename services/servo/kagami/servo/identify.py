@@ -13,6 +13,8 @@ torque on the unit model's regressors
 A plateau of samples at the largest measured torque magnitude is the unit's saturation: those
 samples (and any within 3 % of it) are excluded and the plateau level becomes τ_max. Samples right
 after a command change are excluded (the command in effect is ambiguous for one state period).
+Outliers (samples paired with the wrong command, e.g. while the robot's watchdog held it) are
+trimmed: refits without residuals beyond 4 robust standard deviations.
 """
 
 from __future__ import annotations
@@ -78,6 +80,14 @@ def fit_joint(q_c: np.ndarray, qd_c: np.ndarray, q: np.ndarray, qd: np.ndarray, 
     if np.count_nonzero(keep) < 20:
         raise ValueError("almost every sample is saturated: lower the excitation amplitude")
     coef = _solve(A[keep], tau[keep])
+    for _ in range(3):  # trimmed refits: drop samples paired with the wrong command (robot hold, lag)
+        r = np.abs(A @ coef - tau)
+        sigma = 1.4826 * float(np.median(r[keep])) + 1e-9
+        inlier = keep & (r < 4.0 * sigma + 0.01 * peak)
+        if np.count_nonzero(inlier) < 20 or np.array_equal(inlier, keep):
+            break
+        keep = inlier
+        coef = _solve(A[keep], tau[keep])
     if len(cols) == 4:
         kp, kf, kd, b = coef
     else:

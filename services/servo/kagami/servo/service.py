@@ -41,8 +41,15 @@ class ServoConfig:
     contact_threshold: float = opt(8.0, "observer residual (max |r_i|, N m) that raises contact")
     contact_release: float = opt(4.0, "residual below which the contact is considered gone (hysteresis)")
     contact_ticks: int = opt(3, "consecutive samples above the threshold needed to raise contact")
-    lead_s: float = opt(0.0075, "position prediction horizon of the transformer, s (state-to-command delay "
-                                "plus half the hold interval)")
+    lead_s: float = opt(0.005, "transformer prediction horizon, s, when it cannot be derived from the robot's "
+                               "tick grid (remote robot clock) or --adaptive-lead is off")
+    adaptive_lead: bool = opt(True, "derive the prediction horizon from the robot's tick grid (state stamps): "
+                                    "(n - 1/2) robot periods, n = robot ticks until the command applies")
+    predict_acceleration: bool = opt(True, "transformer predicts the hold interval with the model's acceleration "
+                                           "for the commanded torque (else constant velocity)")
+    robot_period_s: float = opt(0.005, "the robot's control/state period, s (the sim's 200 Hz)")
+    unit_delay_s: float = opt(0.001, "the position control unit's own delay added to the horizon, s (the sim's "
+                                     "1 kHz units: one physics step)")
     strategy: Literal["position", "velocity"] = opt(
         "position", "transformer output: position (torque as a position offset τ/k_p, velocity command = measured "
                     "velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)")
@@ -72,7 +79,7 @@ class ServoService:
             rate_hz=cfg.rate_hz, kp=cfg.kp, ref_timeout_s=cfg.ref_timeout_s, state_timeout_s=cfg.state_timeout_s,
             blend_s=cfg.blend_s, fifo_depth=cfg.fifo_depth, fifo_capacity=cfg.fifo_capacity,
             observer_gain=cfg.observer_gain, contact_threshold=cfg.contact_threshold,
-            contact_release=cfg.contact_release, contact_ticks=cfg.contact_ticks, lead_s=cfg.lead_s,
+            contact_release=cfg.contact_release, contact_ticks=cfg.contact_ticks, lead_s=cfg.lead_s, adaptive_lead=cfg.adaptive_lead, predict_acceleration=cfg.predict_acceleration, robot_period_s=cfg.robot_period_s, unit_delay_s=cfg.unit_delay_s,
             strategy=cfg.strategy, auto_start=cfg.auto_start,
             friction_model=cfg.friction_model, floating_damping=cfg.floating_damping)
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),

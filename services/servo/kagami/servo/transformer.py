@@ -15,9 +15,10 @@ from the robot's source. The transformer inverts this model so the joint deliver
 * ``position`` strategy (units without velocity input): q̇_c = q̇ when k_f > 0 (the velocity loop
   is neutral) and q_c = q̂ + (τ_d − (k_f − k_d) q̇ − b) / k_p.
 
-q̂ = q + q̇ (age + lead) predicts the position over the command's hold interval: ``age`` is how old
-the measured state is, ``lead`` (typically half a servo period) centres the held command on the
-interval so the *average* delivered torque over the hold equals τ_d.
+q̂ = q + q̇ h + ½ q̈ h² (and q̂̇ = q̇ + q̈ h, used in place of q̇ above) predicts the joint over the
+command's hold interval: h reaches the middle of the interval in which the held command is in force
+(``timing.TickGrid``), and q̈ is the acceleration the model predicts for τ_d, so the *average*
+delivered torque over the hold equals τ_d even while the joint accelerates.
 """
 
 from __future__ import annotations
@@ -119,25 +120,33 @@ def unit_torque(p: UnitParams, q_c: np.ndarray, qd_c: np.ndarray | None, q: np.n
     return np.clip(p.kp * (q_c - q) + p.kf * vel - p.kd * qd + p.bias, -p.tau_max, p.tau_max)
 
 
-def predicted_position(q: np.ndarray, qd: np.ndarray, age_s: float, lead_s: float) -> np.ndarray:
-    """q̂ = q + q̇ (age + lead): the position at the middle of the coming hold interval."""
-    return q + qd * (max(age_s, 0.0) + lead_s)
+def predicted_state(q: np.ndarray, qd: np.ndarray, horizon_s: float,
+                    qdd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(q̂, q̂̇) = (q + q̇ h + ½ q̈ h², q̇ + q̈ h): the joint state at the middle of the coming hold
+    interval, with q̈ the acceleration the model predicts for the commanded torque (or none)."""
+    h = max(horizon_s, 0.0)
+    if qdd is None:
+        return q + qd * h, qd.copy()
+    return q + qd * h + 0.5 * qdd * h * h, qd + qdd * h
 
 
 def transform(p: UnitParams, tau_d: np.ndarray, q: np.ndarray, qd: np.ndarray, *, strategy: Strategy,
-              age_s: float = 0.0, lead_s: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
-    """Position (and velocity) command that makes the unit deliver ``tau_d`` (inverse of :func:`unit_torque`).
+              age_s: float = 0.0, lead_s: float = 0.0,
+              qdd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Position (and velocity) command that makes the unit deliver ``tau_d`` (inverse of :func:`unit_torque`
+    at the predicted state over the hold interval, horizon ``age_s + lead_s``).
 
-    ``tau_d`` should already be within ±τ_max (``safety.saturate_torque``); beyond it the unit
-    saturates anyway.
+    ``qdd`` (the model's Ĥ⁻¹(τ − Ĉq̇ − τ̂_g)) extends the prediction to the acceleration the torque
+    itself causes; without it an accelerating joint runs ahead of the held command and the unit's
+    own loops eat part of the torque. ``tau_d`` should already be within ±τ_max.
     """
-    q_hat = predicted_position(q, qd, age_s, lead_s)
+    q_hat, v_hat = predicted_state(q, qd, age_s + lead_s, qdd)
     if strategy == "velocity":
         if np.any(p.kf <= 0):
             raise ValueError("velocity strategy needs a unit that takes velocity commands (k_f > 0)")
-        return q_hat, (tau_d + p.kd * qd - p.bias) / p.kf
+        return q_hat, (tau_d + p.kd * v_hat - p.bias) / p.kf
     if strategy == "position":
         if np.all(p.kf > 0):
-            return q_hat + (tau_d - (p.kf - p.kd) * qd - p.bias) / p.kp, qd.copy()
-        return q_hat + (tau_d + p.kd * qd - p.bias) / p.kp, None
+            return q_hat + (tau_d - (p.kf - p.kd) * v_hat - p.bias) / p.kp, v_hat
+        return q_hat + (tau_d + p.kd * v_hat - p.bias) / p.kp, None
     raise ValueError(f"unknown transformer strategy {strategy!r}")
