@@ -82,6 +82,23 @@ def robot_motion(bus, stop: threading.Event) -> None:
         k += 1
 
 
+def send_command(page, text: str, tries: int = 3) -> None:
+    """Type a command and press Send, as a person would: wait until the console confirms it sent
+    it, and press again if not (viser's client sends typing and clicks through one 50 ms
+    throttle, so on a loaded machine a click can be lost)."""
+    box = page.locator("xpath=//label[normalize-space()='Command']/ancestor::div[.//input][1]//input")
+    for _ in range(tries):
+        box.fill(text)
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Send").click()
+        try:
+            page.get_by_text(f"sent “{text}”").wait_for(timeout=15_000)
+            return
+        except Exception:  # noqa: BLE001 - not confirmed: type and press again
+            continue
+    raise AssertionError(f"the console never confirmed sending {text!r}")
+
+
 def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_dir: Path, pages: list) -> None:
     """Type a command, see its parse; type a bad one, see the rejection; press the e-stop, see the
     mode change; screenshots of every tab."""
@@ -91,16 +108,13 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     page.goto(url)
     page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
     print(f"page ready in {time.monotonic() - t0:.1f} s")
-    command = page.locator("xpath=//label[normalize-space()='Command']/ancestor::div[.//input][1]//input")
-    command.fill("open left hand")
-    page.get_by_role("button", name="Send").click()
+    send_command(page, "open left hand")
     parsed = page.locator('.history-entry[data-status="parsed"]')
     parsed.wait_for(timeout=20_000)
     assert "open left hand" in parsed.first.inner_text()
     if stand_in:
         assert "open the left hand" in parsed.first.inner_text()
-    command.fill("dance the tango")
-    page.get_by_role("button", name="Send").click()
+    send_command(page, "dance the tango")
     rejected = page.locator('.history-entry[data-status="rejected"]')
     rejected.wait_for(timeout=20_000)
     assert "rejected" in rejected.first.inner_text()

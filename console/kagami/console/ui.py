@@ -31,7 +31,7 @@ class Operator(Protocol):
     def push(self, spec: PushSpec) -> str: ...
 
 
-TEXT_SETTLE_S = 0.4
+TEXT_SETTLE_S = 1.0
 """How long Send waits for a typed text still in flight from the browser."""
 
 WARN = "⚠"
