@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, HandCommandSpec, JointState, RejectionSpec, ServoCommand, ServoStatus,
-                             SpeechCommand, Utterance)
+from kagami.protocol import (BodyKeypoints, HandCommandSpec, JointState, LoopStats, RejectionSpec, ServoCommand,
+                             ServoStatus, SpeechCommand, Utterance)
 from kagami.runtime.harness import ServiceProcess
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -60,8 +60,11 @@ class StandInServo:
         while not self.stop.wait(0.1):
             if any(c.action == "estop" for c in self.commands.messages):
                 self.mode = "estop"
+            loop = LoopStats(rate_hz=200.0, ticks=100, missed=0, period_ms_p50=5.0, jitter_ms_p50=0.05,
+                             jitter_ms_p99=0.3, compute_ms_p50=0.4, compute_ms_p99=0.9)
             self.pub.put(ServoStatus(header=self.pub.header(), mode=self.mode, contact=False, residual=0.1,
-                                     threshold=1.0, reason="e-stop from console" if self.mode == "estop" else ""))
+                                     threshold=1.0, reason="e-stop from console" if self.mode == "estop" else "",
+                                     loop=loop, tracking_error_max=0.02))
 
 
 def robot_motion(bus, stop: threading.Event) -> None:
@@ -131,7 +134,11 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     page.get_by_role("tab", name="Services").click()
     page.locator('tr[data-service="console"][data-state="ok"]').wait_for(timeout=20_000)
     page.screenshot(path=str(artifacts_dir / "console-services.png"))
-    print(f"services tab at {time.monotonic() - t0:.1f} s", flush=True)
+    page.get_by_role("tab", name="Plots").click()
+    page.get_by_text("Servo loop jitter (ms)").wait_for(timeout=10_000)
+    page.wait_for_timeout(1000)
+    page.screenshot(path=str(artifacts_dir / "console-plots.png"))
+    print(f"services and plots tabs at {time.monotonic() - t0:.1f} s", flush=True)
 
 
 def second_browser(browser, url: str, first, pages: list) -> None:

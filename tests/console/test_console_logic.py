@@ -74,8 +74,8 @@ def test_board_lists_stack_services_and_marks_down_stale_and_errors() -> None:
 
 
 def test_error_counters_skip_per_key_breakdowns() -> None:
-    assert error_counters({"decode_errors": 1, "decode_errors:x": 1, "ticks": 4, "rejected": 2}) == {
-        "decode_errors": 1, "rejected": 2}
+    assert error_counters({"decode_errors": 1, "decode_errors:x": 1, "ticks": 4, "rejected": 2,
+                           "out_of_order": 3}) == {"decode_errors": 1, "out_of_order": 3}
 
 
 # ---------------------------------------------------------------- history

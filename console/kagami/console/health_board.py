@@ -37,8 +37,8 @@ class ServiceRow:
 
 
 def error_counters(counters: dict[str, int]) -> dict[str, int]:
-    """Error-like counters (``*error*``, ``*miss*``, ``*reject*``), per-key breakdowns (``name:key``) excluded."""
-    words = ("error", "miss", "reject", "invalid", "stale", "unknown")
+    """Error-like counters (``*error*``, ``*miss*``, ``*invalid*``, ...), per-key breakdowns (``name:key``) excluded."""
+    words = ("error", "miss", "invalid", "stale", "unknown", "out_of_order")
     return {k: v for k, v in counters.items() if ":" not in k and any(w in k for w in words)}
 
 

@@ -166,10 +166,12 @@ class Console:
         with self.state.lock:
             tracking = self.state.tracking.arrays(now)
             jitter = self.state.jitter.arrays(now)
-            latency = self.state.latency.arrays(now)
+            to_reference = self.state.latency_reference.arrays(now)
+            to_state = self.state.latency_state.arrays(now)
         self.ui.show_plot("tracking", tracking)
         self.ui.show_plot("jitter", jitter)
-        self.ui.show_plot("latency", latency)
+        self.ui.show_plot("latency_reference", to_reference)
+        self.ui.show_plot("latency_state", to_state)
 
     def close(self) -> None:
         self.server.stop()

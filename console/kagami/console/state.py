@@ -53,7 +53,8 @@ class ConsoleState:
     history: CommandHistory = field(default_factory=CommandHistory)
     tracking: RollingSeries = field(default_factory=lambda: RollingSeries(("tracking_error_max",)))
     jitter: RollingSeries = field(default_factory=lambda: RollingSeries(("jitter_p50_ms", "jitter_p99_ms")))
-    latency: RollingSeries = field(default_factory=lambda: RollingSeries(("to_reference_ms", "to_state_ms")))
+    latency_reference: RollingSeries = field(default_factory=lambda: RollingSeries(("keypoints_to_reference_ms",)))
+    latency_state: RollingSeries = field(default_factory=lambda: RollingSeries(("keypoints_to_state_ms",)))
     last_latency: dict[str, tuple[float, float]] = field(default_factory=dict)
     """stream -> (receive time, latency ms) of the newest message with an origin."""
     counters: Counter = field(default_factory=Counter)
@@ -96,14 +97,12 @@ class ConsoleState:
                 self.last_latency[stream] = (time.monotonic() if now is None else now, ms)
 
     def sample_latency(self, now: float, max_age_s: float = 1.0) -> None:
-        """Add one latency sample (NaN for a stream without a recent value) to the plot series."""
+        """Add the newest latency of each stream, when recent, to its plot series."""
         with self.lock:
-            vals = []
-            for stream in ("reference", "state"):
-                at, ms = self.last_latency.get(stream, (-1e9, float("nan")))
-                vals.append(ms if now - at <= max_age_s else float("nan"))
-            if not all(v != v for v in vals):
-                self.latency.add(now, *vals)
+            for stream, series in (("reference", self.latency_reference), ("state", self.latency_state)):
+                at, ms = self.last_latency.get(stream, (-1e9, 0.0))
+                if now - at <= max_age_s:
+                    series.add(now, ms)
 
     def on_state(self, msg: JointState, now: float | None = None) -> None:
         if self._store("state", msg, msg.header, now):

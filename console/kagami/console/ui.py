@@ -37,17 +37,21 @@ TEXT_SETTLE_S = 1.0
 WARN = "⚠"
 """An Operator confirmation starting with this is shown as a warning (sent, but nobody listens)."""
 
-PLOT_SERIES = {
-    "tracking": ({"label": "t (s)"}, {"label": "max |q_r - q| (rad)", "stroke": "#e03131", "width": 2}),
-    "jitter": ({"label": "t (s)"}, {"label": "p50 (ms)", "stroke": "#1971c2", "width": 2},
-               {"label": "p99 (ms)", "stroke": "#f08c00", "width": 2}),
-    "latency": ({"label": "t (s)"}, {"label": "keypoints→reference (ms)", "stroke": "#2f9e44", "width": 2},
-                {"label": "keypoints→robot state (ms)", "stroke": "#862e9c", "width": 2}),
+PLOTS: dict[str, tuple[str, tuple[dict, ...]]] = {
+    "tracking": ("Joint tracking error: max |q_r − q| (rad)", ({"label": "t (s)"},
+                 {"label": "error", "stroke": "#e03131", "width": 2})),
+    "jitter": ("Servo loop jitter (ms)", ({"label": "t (s)"}, {"label": "p50", "stroke": "#1971c2", "width": 2},
+               {"label": "p99", "stroke": "#f08c00", "width": 2})),
+    "latency_reference": ("Latency keypoints → joint reference (ms)", ({"label": "t (s)"},
+                          {"label": "ms", "stroke": "#2f9e44", "width": 2})),
+    "latency_state": ("Latency keypoints → robot state (ms)", ({"label": "t (s)"},
+                      {"label": "ms", "stroke": "#862e9c", "width": 2})),
 }
+"""Live plots: title and uPlot series (x = seconds before now)."""
 
 
 def _empty(n: int) -> tuple[np.ndarray, ...]:
-    return tuple(np.zeros(1) for _ in range(n))
+    return (np.array([-30.0, 0.0]), *(np.zeros(2) for _ in range(n - 1)))
 
 
 class ConsoleUi:
@@ -110,11 +114,11 @@ class ConsoleUi:
             self.services = gui.add_html(render.services_html([]))
         # ---- plots
         with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+            gui.add_html('<div style="font-size:0.8em;color:#868e96">last 30 s; empty until the stream appears</div>')
             self.plots = {
-                "tracking": gui.add_uplot(_empty(2), PLOT_SERIES["tracking"], title="Joint tracking error", aspect=2.0),
-                "jitter": gui.add_uplot(_empty(3), PLOT_SERIES["jitter"], title="Servo loop jitter", aspect=2.0),
-                "latency": gui.add_uplot(_empty(3), PLOT_SERIES["latency"], title="End-to-end latency", aspect=2.0),
-            }
+                name: gui.add_uplot(_empty(len(series)), series, title=title, height=150,
+                                    scales={"x": {"time": False}}, legend={"show": len(series) > 2})
+                for name, (title, series) in PLOTS.items()}
         self._last_html: dict[int, str] = {}
 
     # ------------------------------------------------------------------ helpers
