@@ -11,9 +11,8 @@ torque on the unit model's regressors
     τ = k_p (q_c − q) + k_f q̇_c − k_d q̇ + b          (transformer.unit_torque, unsaturated)
 
 A plateau of samples at the largest measured torque magnitude is the unit's saturation: those
-samples (and any within 3 % of it) are excluded and the plateau level becomes τ_max. Samples right
-after a command change are excluded (the command in effect is ambiguous for one state period).
-Outliers (samples paired with the wrong command, e.g. while the robot's watchdog held it) are
+samples (and any within 3 % of it) are excluded and the plateau level becomes τ_max. Pairing each
+state with the command in effect is the caller's job (``cli.pair_samples``). Outliers (samples paired with the wrong command, e.g. while the robot's watchdog held it) are
 trimmed: refits without residuals beyond 4 robust standard deviations.
 """
 
