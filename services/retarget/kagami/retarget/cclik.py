@@ -186,7 +186,7 @@ class CCLIK:
                     tgt = targets[t.name]
                     p_d = tgt.position + nudges.get(t.name, 0.0)
                     v_d = tgt.velocity
-                e = p_d - jac.frame_position(data, t.frame_id)
+                e = p_d - data.oMf[t.frame_id].translation
                 errors[t.name] = float(np.linalg.norm(e))
                 rhs.append(v_d + g.kp * e)
         b = np.concatenate(rhs) if rhs else np.zeros(0)
@@ -209,7 +209,9 @@ class CCLIK:
         # Eq. 6: weighted damped pseudo-inverse.
         if len(b):
             winv_jt = (J / w).T
-            qd_ik = winv_jt @ np.linalg.solve(J @ winv_jt + g.damping**2 * np.eye(len(b)), b)
+            A = J @ winv_jt
+            A.flat[::len(b) + 1] += g.damping**2
+            qd_ik = winv_jt @ np.linalg.solve(A, b)
         else:
             qd_ik = np.zeros(len(self.ik))
 
@@ -265,14 +267,14 @@ class CCLIK:
         keep = np.flatnonzero(merged.distance < within)
         return _take(merged, keep)
 
-    def _check(self, q: np.ndarray, floor: dict[int, float]) -> tuple[NearPairs, NearPairs, np.ndarray]:
+    def _check(self, q: np.ndarray, floor: np.ndarray) -> tuple[NearPairs, NearPairs, np.ndarray]:
         """Exact distances at q of every pair the motion bound cannot rule out; and the violators."""
         margin = self.profile.collision.safety_margin
         act = self.profile.collision.activation_distance
         lb = self.lower_bound - self.collision.motion_bound(q - self.q)
         pin.forwardKinematics(self.model, self.check_data, q)
         found = self.collision.distances(self.check_data, np.flatnonzero(lb < act))
-        bad = np.flatnonzero(found.distance < np.array([floor.get(int(k), margin) for k in found.pairs]) - 1e-9)
+        bad = np.flatnonzero(found.distance < floor[found.pairs] - 1e-9)
         return found, _take(found, bad), lb
 
     def _commit(self, found: NearPairs, lb: np.ndarray) -> None:
@@ -282,7 +284,8 @@ class CCLIK:
 
     def _guard(self, q_new: np.ndarray, near: NearPairs, dd: np.ndarray) -> tuple[np.ndarray, bool]:
         margin = self.profile.collision.safety_margin
-        floor = near.floor(margin)
+        floor = np.full(self.collision.n_pairs, margin)  # per pair: min(margin, current distance)
+        floor[near.pairs] = np.minimum(margin, near.distance)
         found, bad, lb = self._check(q_new, floor)
         if not len(bad):
             self._commit(found, lb)
@@ -298,7 +301,7 @@ class CCLIK:
             gd = dd[i]
             norm2 = float(gd @ gd)
             if norm2 > 1e-12:
-                corrected[self.ik] += gd * (floor[int(k)] + 1e-4 - d) / norm2
+                corrected[self.ik] += gd * (floor[k] + 1e-4 - d) / norm2
         candidate = np.clip(self.q + corrected, self.lo_clamp, self.hi_clamp)
         found, bad, lb = self._check(candidate, floor)
         if not len(bad):

@@ -80,15 +80,18 @@ class Retargeter:
 
     def targets(self, frame: TaskFrame, count: bool = False) -> dict[str, Target]:
         """Robot-frame targets of the profile descriptors present (with their anchors) in ``frame``."""
-        got = {d.name: d for d in frame.descriptors}
+        descs = frame.descriptors
+        index = {d.name: i for i, d in enumerate(descs)}
+        if descs:
+            pos = np.array([d.position for d in descs])
+            vel = np.array([d.velocity for d in descs])
         out = {}
         for name, m in self.maps.items():
-            d, a = got.get(name), got.get(m.descriptor.anchor)
-            if d is None or a is None or min(d.confidence, a.confidence) < self.min_confidence:
+            i, j = index.get(name), index.get(m.descriptor.anchor)
+            if i is None or j is None or min(descs[i].confidence, descs[j].confidence) < self.min_confidence:
                 self.counts["descriptors_missing"] += int(count)
                 continue
-            p, v = m.target(np.asarray(d.position), np.asarray(d.velocity), np.asarray(a.position),
-                            np.asarray(a.velocity))
+            p, v = m.target(pos[i], vel[i], pos[j], vel[j])
             out[name] = Target(p, v)
         return out
 
