@@ -136,7 +136,7 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     page.screenshot(path=str(artifacts_dir / "console-services.png"))
     page.get_by_role("tab", name="Plots").click()
     page.get_by_text("Servo loop jitter (ms)").wait_for(timeout=10_000)
-    page.wait_for_timeout(1000)
+    page.wait_for_timeout(3000)  # uPlot sizes itself once the tab is laid out
     page.screenshot(path=str(artifacts_dir / "console-plots.png"))
     print(f"services and plots tabs at {time.monotonic() - t0:.1f} s", flush=True)
 

@@ -51,7 +51,7 @@ PLOTS: dict[str, tuple[str, tuple[dict, ...]]] = {
 
 
 def _empty(n: int) -> tuple[np.ndarray, ...]:
-    return (np.array([-30.0, 0.0]), *(np.zeros(2) for _ in range(n - 1)))
+    return tuple(np.zeros(0) for _ in range(n))
 
 
 class ConsoleUi:
