@@ -28,12 +28,13 @@ def _mode(status, mode: str, timeout: float = 10.0) -> ServoStatus:  # noqa: ANN
     return status.wait_for(lambda m: m.mode == mode, timeout)
 
 
-def _push_and_measure(bus, talos, states, wrench_pub, seconds: float = 1.2) -> tuple[float, int]:  # noqa: ANN001
+def _push_and_measure(bus, talos, states, wrench_pub, seconds: float = 1.2,  # noqa: ANN001
+                      push_s: float = PUSH_S) -> tuple[float, int]:
     """Push the left hand; returns (peak hand displacement in m, publish time ns of the push)."""
     before = hand_position(talos, state_q(states.messages[-1], talos.names))
     n0 = len(states.messages)
     t_push = time.monotonic_ns()
-    wrench_pub.put(ExternalWrench(header=wrench_pub.header(), body="arm_left_7_link", force=PUSH, duration_s=PUSH_S))
+    wrench_pub.put(ExternalWrench(header=wrench_pub.header(), body="arm_left_7_link", force=PUSH, duration_s=push_s))
     time.sleep(seconds)
     peak = max(float(np.linalg.norm(hand_position(talos, state_q(m, talos.names)) - before))
                for m in states.messages[n0:])
@@ -134,14 +135,14 @@ def test_push_moves_hand_further_floating_than_tracking(bus, start_service, refe
     references()
     _mode(status, "tracking")
     time.sleep(1.5)
-    peak_track, _ = _push_and_measure(bus, talos, states, wrench)
+    peak_track, _ = _push_and_measure(bus, talos, states, wrench, 1.5, 0.6)
     assert status.messages[-1].mode == "tracking"
     stiff.stop()
     status.clear()
     start_service("servo", *SERVO)
     _mode(status, "tracking")
     time.sleep(2.0)
-    peak_float, _ = _push_and_measure(bus, talos, states, wrench)
+    peak_float, _ = _push_and_measure(bus, talos, states, wrench, 1.5, 0.6)
     assert any(m.mode == "floating" for m in status.messages)
     print(f"\nPUSH hand_disp_tracking_mm={peak_track * 1000:.1f} hand_disp_floating_mm={peak_float * 1000:.1f} "
           f"force_N={np.linalg.norm(PUSH):.0f}")
