@@ -259,3 +259,13 @@ def test_guard_alone_prevents_penetration_and_counts(talos):
             worst = min(worst, all_distances(talos, r.q).min())
     assert s.counters.collision_guard_acts > 0
     assert worst >= margin - 1e-6
+
+
+def test_romeo_head_follows_pan_tilt():
+    romeo = build_model(load_profile("romeo"))
+    rt = Retargeter(romeo)
+    for k in range(300):
+        rt.process(_frame(k, HUMAN, head_valid=True, head_pan=0.4, head_tilt=0.2))
+    q = rt.solver.q
+    assert q[romeo.idx_q("NeckYaw")] == pytest.approx(0.4, abs=1e-6)
+    assert q[romeo.idx_q("NeckPitch")] == pytest.approx(-0.2, abs=1e-6)

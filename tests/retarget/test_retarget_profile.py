@@ -15,7 +15,7 @@ PROFILES = Path(__file__).resolve().parents[2] / "services/retarget/kagami/retar
 
 
 def test_shipped_profiles_are_listed():
-    assert {"talos", "g1", "icub"} <= set(list_profiles())
+    assert {"talos", "g1", "icub", "romeo"} <= set(list_profiles())
 
 
 def test_unknown_robot_lists_known_ones():
@@ -50,7 +50,7 @@ def test_talos_profile_contents():
     assert p.velocity_limits["torso_1_joint"] == pytest.approx(3.0)
 
 
-@pytest.mark.parametrize("name", ["talos", "g1", "icub"])
+@pytest.mark.parametrize("name", ["talos", "g1", "icub", "romeo"])
 def test_reduced_model_of_each_robot(name):
     p = load_profile(name)
     rm = build_model(p)

@@ -27,7 +27,7 @@ from .retargeter import Reference, Retargeter
 
 @dataclass(frozen=True)
 class RetargetConfig:
-    profile: str = opt("", "robot profile: a shipped name (talos, g1, icub) or a profile .toml path "
+    profile: str = opt("", "robot profile: a shipped name (talos, g1, icub, romeo) or a profile .toml path "
                            "(default: the --robot namespace)")
     human_arm_length: float = opt(0.0, "operator shoulder-to-wrist length in m for the arm scaling (0: profile default)")
     min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
