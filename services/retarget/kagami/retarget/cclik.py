@@ -90,6 +90,7 @@ class CCLIK:
         self.model = robot.model
         self.data = self.model.createData()
         self.check_data = self.model.createData()
+        self.pos_data = self.model.createData()
         self.ik = robot.indices(self.profile.ik_joints)
         self.head = robot.indices(self.profile.head_joints.joints)
         margin = self.profile.position_margin
@@ -130,7 +131,7 @@ class CCLIK:
 
     def positions(self, q: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Robot descriptor positions at q (default: current)."""
-        data = self.model.createData()
+        data = self.pos_data
         pin.framesForwardKinematics(self.model, data, self.q if q is None else q)
         return {t.name: data.oMf[t.frame_id].translation.copy() for t in self.tasks}
 
