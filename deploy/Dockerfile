@@ -33,9 +33,11 @@ ENV LANG=C.UTF-8 \
     UV_NO_CACHE=1 \
     PATH=/opt/kagami/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 
-# Shared libraries the wheels expect from the system (Pinocchio and coal link OpenMP's libgomp).
+# Shared libraries the wheels expect from the system: OpenMP's libgomp (Pinocchio, coal) and EGL
+# with Mesa's software renderer (the sim's offscreen cameras, MUJOCO_GL=egl).
 RUN apt-get update -qq \
- && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libgomp1 >/dev/null \
+ && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+      libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri >/dev/null \
  && rm -rf /var/lib/apt/lists/*
 
 # uv, in a venv of its own (Debian's python3 has no pip; pip uses the system trust store here).
@@ -52,7 +54,8 @@ RUN uv sync --frozen --no-dev --no-install-workspace --python python3
 # The project itself (.dockerignore keeps .venv, .git and build outputs out).
 COPY . .
 RUN uv sync --frozen --no-dev --python python3 \
- && python -c "import zenoh, numpy, cv2, pinocchio, coal, mujoco, viser, kagami.runtime.router" \
+ && python -c "import zenoh, numpy, cv2, pinocchio, coal, viser, kagami.runtime.router" \
+ && MUJOCO_GL=egl python -c "import mujoco; mujoco.GLContext(64, 64).make_current()" \
  && useradd --create-home --home-dir /home/kagami --uid 10001 kagami
 
 USER kagami
