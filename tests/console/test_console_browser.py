@@ -126,6 +126,10 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     servo.commands.wait_for(lambda c: c.action == "estop", timeout=20)
     page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=20_000)
     assert page.locator("#mode-badge").inner_text().strip() == "E-STOP LATCHED"
+    # the Esc key is an e-stop too (viser command-palette hotkey)
+    page.mouse.click(300, 400)  # focus the 3-D view, not a text box
+    page.keyboard.press("Escape")
+    servo.commands.wait_for(lambda c: c.action == "estop" and c is not servo.commands.messages[0], timeout=20)
     time.sleep(1.0)  # let the scene draw a few frames
     shot = artifacts_dir / "console.png"
     page.screenshot(path=str(shot))

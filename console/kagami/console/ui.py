@@ -64,15 +64,24 @@ class ConsoleUi:
         gui = server.gui
         gui.configure_theme(control_width="large", show_share_button=False, dark_mode=False)
         gui.set_panel_label(f"Kagami console · {robot_name}")
-        # ---- always visible: e-stop first, then the mode badge and servo buttons
-        self.estop = gui.add_button("EMERGENCY STOP", color="red", icon=viser.Icon.HAND_STOP,
-                                    hint="Emergency stop: sent straight to the servo (latches until Reset)")
-        self.estop.on_click(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
-        self.badge = gui.add_html(render.badge_html(Badge("unknown", "NO SERVO", "#868e96", "starting", None, False)))
-        self.servo_buttons = gui.add_button_group("Servo", ("Resume", "Stop", "Reset"),
-                                                  hint="Resume tracking · hold posture · release a latched e-stop")
-        self.servo_buttons.on_click(lambda ev: self._do(self.feedback, lambda: op.servo(ev.target.value.lower())))
-        self.feedback = gui.add_html(self._note(""))
+        # ---- always visible: its own floating panel (never scrolled away with the tabs)
+        safety = gui.add_panel()
+        with safety.add_tab("Safety", viser.Icon.HAND_STOP):
+            self.estop = gui.add_button("EMERGENCY STOP", color="red", icon=viser.Icon.HAND_STOP,
+                                        hint="Emergency stop (also: Esc key): sent straight to the servo, "
+                                             "latches until Reset")
+            self.estop.on_click(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
+            self.badge = gui.add_html(render.badge_html(Badge("unknown", "NO SERVO", "#868e96", "starting", None,
+                                                              False)))
+            self.servo_buttons = gui.add_button_group("Servo", ("Resume", "Stop", "Reset"),
+                                                      hint="Resume tracking · hold posture · release a latched e-stop")
+            self.servo_buttons.on_click(lambda ev: self._do(self.feedback, lambda: op.servo(ev.target.value.lower())))
+            self.feedback = gui.add_html(self._note(""))
+        safety.float(x=15, y=-80, width=330)  # bottom left, above the axes gizmo
+        self.safety = safety
+        hotkey = gui.add_command("Emergency stop", description="send an e-stop to the servo", hotkey="escape",
+                                 icon=viser.Icon.HAND_STOP)
+        hotkey.on_trigger(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
         tabs = gui.add_tab_group()
         # ---- command
         with tabs.add_tab("Command", viser.Icon.MESSAGE):
