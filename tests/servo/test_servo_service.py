@@ -111,5 +111,5 @@ def test_estop_latches_until_reset_and_stop_resume(bus, start_service, reference
     t0 = s.header.stamp_ns
     time.sleep(2.0)
     recent = [m for m in status.messages if m.header.stamp_ns > t0]
-    assert 12 <= len(recent) <= 30, len(recent)
+    assert 15 <= len(recent) <= 25, len(recent)
     assert recent[-1].loop is not None and recent[-1].loop.rate_hz == 200.0

@@ -85,8 +85,8 @@ class ServoService:
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
                               core_cfg)
         self.names = list(self.robot.names)
-        self.status_every = max(1, round(cfg.rate_hz / cfg.status_hz))
-        self.ticks = 0
+        self.status_period_ns = int(1e9 / cfg.status_hz)
+        self.next_status_ns = 0
         self.command_pub = node.publisher("robot/command", JointCommand)
         self.status_pub = node.publisher("servo/status", ServoStatus)
         self.hands_pub = node.publisher("robot/hands", HandCommand)
@@ -136,9 +136,12 @@ class ServoService:
             changed = res.mode_changed
             if changed:
                 self.node.log.info(f"mode {self.core.mode.mode}: {self.core.mode.reason}")
-        if changed or self.ticks % self.status_every == 0:
+        if changed or now_ns >= self.next_status_ns:  # by time: skipped ticks do not slow the status
             self.status_pub.put(self.status())
-        self.ticks += 1
+            if now_ns >= self.next_status_ns:
+                self.next_status_ns += self.status_period_ns
+                if self.next_status_ns <= now_ns:  # fell behind (stall): re-align, no burst
+                    self.next_status_ns = now_ns + self.status_period_ns
 
     def status(self) -> ServoStatus:
         core = self.core
