@@ -60,3 +60,27 @@ def test_cli_errors(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0
+
+
+def test_guard_slides_along_a_constraint_instead_of_freezing():
+    """After a real clip pressed a shoulder against the torso hull, the hand must still reach its
+    (reachable) final target: the guard removes only the approaching part of each step."""
+    from kagami.perception.bvh import descriptor_track, load_bvh
+    from kagami.retarget.cclik import Target
+    from kagami.retarget.clip import task_frames
+    from kagami.retarget.collision import all_distances
+    from kagami.retarget.model import build_model
+    from kagami.retarget.retargeter import Retargeter
+
+    path = shared_data("mocap", "bandai_namco", "dataset-2_wave-right-hand_normal_001.bvh")
+    track = descriptor_track(load_bvh(path), 200.0, anchor="follow")
+    robot = build_model(load_profile("talos"))
+    rt = Retargeter(robot)
+    frames = task_frames(track.names, track.points, 200.0)
+    for f in frames:
+        rt.process(f)
+    final = {k: Target(v.position, np.zeros(3)) for k, v in rt.targets(frames[-1]).items()}
+    for _ in range(300):
+        r = rt.solver.step(final, 0.005)
+    assert r.errors["right_wrist"] < 0.01
+    assert all_distances(robot, rt.solver.q).min() >= robot.profile.collision.safety_margin - 1e-6

@@ -17,8 +17,9 @@ Safety beyond the paper, in this order, each counted when it acts:
 2. Velocity limit: q̇ is scaled uniformly so no joint exceeds its limit (direction preserved).
 3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits.
 4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
-   end below the safety margin (or closer than it already is, when it starts inside it), the step is
-   corrected along that pair's distance gradient, then shrunk by halves down to zero if needed.
+   end below the safety margin (or closer than it already is, when it starts inside it), the part of
+   the step approaching that pair is removed along its distance gradient (the arm slides along the
+   constraint instead of stopping), then the step is shrunk, down to zero (hold) if needed.
    A pair is skipped only when its distance lower bound (the last exact distance minus
    Σ|Δq_i|·R_i(g) over the joints moving one of its geometries, see :mod:`collision`) proves it
    stays beyond the activation distance; the exact distances computed here at the new posture are
@@ -291,32 +292,43 @@ class CCLIK:
         if not len(bad):
             self._commit(found, lb)
             return q_new, False
-        # 1. correct along each violating pair's distance gradient (Eq. 10 at the current q)
+        # 1. slide: remove from the step what approaches each violating pair, along its distance
+        #    gradient (Eq. 10 at the current q) over the joints free to move that way (Newton steps
+        #    on the exact distance at the candidate); joints at a limit cannot help
         row = {int(k): i for i, k in enumerate(near.pairs)}
-        step = q_new - self.q
-        corrected = step.copy()
-        for k, d in zip(bad.pairs, bad.distance):
-            i = row.get(int(k))
-            if i is None:
-                continue
-            gd = dd[i]
-            norm2 = float(gd @ gd)
-            if norm2 > 1e-12:
-                corrected[self.ik] += gd * (floor[k] + 1e-4 - d) / norm2
-        candidate = np.clip(self.q + corrected, self.lo_clamp, self.hi_clamp)
-        found, bad, lb = self._check(candidate, floor)
-        if not len(bad):
-            self._commit(found, lb)
-            return candidate, True
-        # 2. shrink the step by halves; zero (hold) always satisfies the guard
-        scale = 0.5
-        for _ in range(6):
-            candidate = self.q + scale * step
+        lo_band, hi_band = np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q)
+        candidate = q_new
+        for _ in range(3):
+            ik_step = candidate[self.ik] - self.q[self.ik]
+            at_hi = candidate[self.ik] >= hi_band[self.ik] - 1e-12
+            at_lo = candidate[self.ik] <= lo_band[self.ik] + 1e-12
+            moved = False
+            for k, d in zip(bad.pairs.tolist(), bad.distance.tolist()):
+                i = row.get(k)
+                if i is None:
+                    continue
+                gd = dd[i] * ~((dd[i] > 0) & at_hi | (dd[i] < 0) & at_lo)
+                norm2 = float(gd @ gd)
+                if norm2 > 1e-12:
+                    ik_step = ik_step + gd * (floor[k] + 2e-4 - d) / norm2
+                    moved = True
+            if not moved:
+                break
+            candidate = candidate.copy()
+            candidate[self.ik] = self.q[self.ik] + ik_step
+            candidate = np.clip(candidate, lo_band, hi_band)
             found, bad, lb = self._check(candidate, floor)
             if not len(bad):
                 self._commit(found, lb)
                 return candidate, True
-            scale *= 0.5
+        # 2. shrink the (slid) step; zero (hold) always satisfies the guard
+        step = candidate - self.q
+        for scale in (0.5, 0.2, 0.05):
+            trial = self.q + scale * step
+            found, bad, lb = self._check(trial, floor)
+            if not len(bad):
+                self._commit(found, lb)
+                return trial, True
         self.exact_at_q = EMPTY
         return self.q.copy(), True
 
