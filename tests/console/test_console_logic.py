@@ -111,7 +111,7 @@ def test_history_is_bounded_and_text_validated() -> None:
     for i in range(12):
         h.add(f"cmd {i}", float(i))
     assert [e.text for e in h.entries] == [f"cmd {i}" for i in range(7, 12)]
-    with pytest.raises(ValueError, match="type a command"):
+    with pytest.raises(ValueError, match="box was empty"):
         validate_text("   ")
     with pytest.raises(ValueError, match="too long"):
         validate_text("x" * 501)

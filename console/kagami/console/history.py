@@ -46,7 +46,8 @@ def validate_text(text: str) -> str:
     """The text to send, whitespace-normalized; ValueError when empty or too long."""
     clean = normalize(text)
     if not clean:
-        raise ValueError("type a command first, e.g. 'open left hand' or 'move right hand forward'")
+        raise ValueError("the command box was empty when Send arrived: type a command (e.g. 'open left hand') "
+                         "and press Send again")
     if len(clean) > MAX_TEXT:
         raise ValueError(f"command too long ({len(clean)} characters, at most {MAX_TEXT})")
     return clean

@@ -120,6 +120,7 @@ class Console:
         node.rate_loop(cfg.render_hz, self.render, name="render")
         node.rate_loop(cfg.panel_hz, self.panels, name="panels")
         self._unknown_logged = False
+        self._ghost = None
         node.log.info(f"console at {self.url}", extra={"url": self.url})
         print(f"Kagami console: open {self.url}", flush=True)
 
@@ -138,7 +139,10 @@ class Console:
             if up.robot is not None:
                 self.scene.pose_robot(up.robot)
             if up.ghost is not None:
-                self.scene.pose_ghost(up.ghost)
+                self._ghost = up.ghost
+            if self._ghost is not None and self.ui.show_ghost.value:  # a hidden ghost costs nothing
+                self.scene.pose_ghost(self._ghost)
+                self._ghost = None
             if up.skeleton is not None:
                 self.scene.skeleton(up.skeleton if self.ui.show_human.value else None)
             if up.targets is not None:
