@@ -7,6 +7,7 @@ Prints medians/percentiles and ends with one ``BENCH console_scene ...`` line.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -20,6 +21,40 @@ from kagami.protocol import Header, JointReference, JointState
 from kagami.runtime.harness import free_port
 
 DURATION_S = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+"""Seconds of each part (in-process ticks, then the live console process); ~45 s in all by default."""
+
+
+def live_rate(seconds: float) -> tuple[float, float]:
+    """The console process fed JointState at 200 Hz: (robot poses drawn per second, input Hz)."""
+    from kagami.protocol import ServiceHealth
+    from kagami.runtime.harness import ServiceProcess, TestBus
+
+    bus = TestBus()
+    proc = ServiceProcess(bus, "console", ["--port", str(free_port())])
+    try:
+        proc.wait_alive(90)
+        health = bus.collect("health/console", ServiceHealth)
+        pub = bus.publisher("robot/state", JointState)
+        pub.wait_matched(10)
+        names = ["arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
+        t0 = time.monotonic()
+        k = 0
+        first = None
+        while time.monotonic() - t0 < seconds:
+            q = [-1.0 + 0.5 * math.sin(0.02 * k), -0.6, 0.2 * math.sin(0.01 * k)]
+            pub.put(JointState(header=pub.header(), names=names, q=q, qd=[0.0] * 3, tau=[0.0] * 3))
+            k += 1
+            if first is None and health.messages:
+                first = health.messages[-1]
+            time.sleep(0.005)
+        last = health.messages[-1]
+        if first is None or last is first:
+            return float("nan"), k / seconds
+        poses = last.counters.get("robot_poses", 0) - first.counters.get("robot_poses", 0)
+        return poses / (last.uptime_s - first.uptime_s), k / seconds
+    finally:
+        proc.stop()
+        bus.close()
 
 
 def main() -> int:
@@ -64,9 +99,11 @@ def main() -> int:
     print(f"FK + geometry placements per body ms: p50 {p(fk_a, 50):.3f}  p99 {p(fk_a, 99):.3f}")
     print(f"whole tick (robot + ghost) ms: p50 {p(tick_a, 50):.3f}  p90 {p(tick_a, 90):.3f}  p99 {p(tick_a, 99):.3f}")
     hz50, hz99 = 1000.0 / p(tick_a, 50), 1000.0 / p(tick_a, 99)
+    scene_hz, input_hz = live_rate(min(DURATION_S, 10.0))
+    print(f"console process, JointState at {input_hz:.0f} Hz: robot drawn {scene_hz:.1f} times/s (render loop 30 Hz)")
     print(f"sustainable scene rate: {hz50:.0f} Hz at the median tick, {hz99:.0f} Hz at p99 (target >= 30 Hz)")
     print(f"BENCH console_scene parts={len(robot.parts)} fk_ms_p50={p(fk_a, 50):.3f} tick_ms_p50={p(tick_a, 50):.3f} "
-          f"tick_ms_p99={p(tick_a, 99):.3f} max_hz_p50={hz50:.0f} max_hz_p99={hz99:.0f}")
+          f"tick_ms_p99={p(tick_a, 99):.3f} max_hz_p50={hz50:.0f} max_hz_p99={hz99:.0f} scene_hz={scene_hz:.1f}")
     return 0
 
 

@@ -42,7 +42,7 @@ def test_console_survives_bad_input_and_counts_it(bus, start_console) -> None:
     h = health.wait_for(lambda h: h.counters.get("decode_errors:robot/state", 0) >= 3
                         and h.counters.get("unknown_joint_names", 0) >= 1
                         and h.counters.get("out_of_order:state", 0) >= 1, timeout=30)
-    assert h.state == "ok" and h.rates_in.get("robot/state", 0) >= 0
+    assert h.state == "ok" and h.counters.get("robot_poses", 0) >= 1  # the good states were drawn
     assert proc.proc.poll() is None
     assert proc.stop() == 0  # SIGTERM: clean exit
     assert "Traceback" not in proc.output()

@@ -138,6 +138,7 @@ class Console:
         with self.server.atomic():
             if up.robot is not None:
                 self.scene.pose_robot(up.robot)
+                self.state.counters["robot_poses"] += 1
             if up.ghost is not None:
                 self._ghost = up.ghost
             if self._ghost is not None and self.ui.show_ghost.value:  # a hidden ghost costs nothing
