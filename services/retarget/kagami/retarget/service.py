@@ -36,7 +36,8 @@ class RetargetConfig:
 
 
 class RetargetService:
-    """Wires a :class:`Retargeter` to the node (the callback thread runs one step per frame)."""
+    """Wires a :class:`Retargeter` to the node: the Zenoh callback hands the newest frame to one
+    worker thread, which runs one CCLIK step per frame and publishes its reference."""
 
     def __init__(self, node: Node, cfg: RetargetConfig) -> None:
         self.node = node
@@ -49,19 +50,53 @@ class RetargetService:
         self.retargeter = Retargeter(robot, human_lengths=lengths, min_confidence=cfg.min_confidence)
         self.lock = threading.Lock()
         self.last: Reference | None = None
+        self.pending: TaskFrame | None = None
+        self.superseded = 0
+        self.wake = threading.Condition()
+        self.worker = threading.Thread(target=self._work, name="retarget", daemon=True)
         self.reference = node.publisher("retarget/reference", JointReference)
         self.status = node.publisher("retarget/status", RetargetStatus, express=False)
         node.add_counters(self.counters)
         node.subscribe("sync/frame", TaskFrame, self.on_frame)
         node.rate_loop(cfg.status_hz or profile.gains.status_hz, self.publish_status, name="status")
+        self.worker.start()
         node.log.info("retarget ready", extra={"profile": profile.name, "ik_joints": len(profile.ik_joints),
                                                 "pairs": len(robot.pairs)})
 
     def counters(self) -> dict[str, int]:
         with self.lock:
-            return self.retargeter.counters()
+            counts = self.retargeter.counters()
+        counts["frames_superseded"] = self.superseded
+        return counts
 
     def on_frame(self, frame: TaskFrame) -> None:
+        """Zenoh callback: keep only the newest frame; the worker retargets it. When the worker is
+        still busy, an older unprocessed frame is superseded (counted): latency beats completeness."""
+        with self.wake:
+            if self.pending is not None:
+                self.superseded += 1
+            self.pending = frame
+            self.wake.notify()
+
+    def _work(self) -> None:
+        while not self.node.stop.is_set():
+            with self.wake:
+                while self.pending is None and not self.node.stop.is_set():
+                    self.wake.wait(0.1)
+                frame, self.pending = self.pending, None
+            if frame is not None:
+                try:
+                    self.handle(frame)
+                except Exception as exc:  # noqa: BLE001 - a bad frame must not kill the service
+                    self.node.count_error("handler_errors", "sync/frame", exc, exc_info=True)
+
+    def close(self) -> None:
+        with self.wake:
+            self.wake.notify_all()
+        self.worker.join(timeout=2.0)
+
+    def handle(self, frame: TaskFrame) -> None:
+        """Retarget one frame and publish its reference (or nothing when it is dropped)."""
         age_s = max(0.0, (time.monotonic_ns() - frame.header.stamp_ns) * 1e-9)
         with self.lock:
             ref = self.retargeter.process(frame, age_s)
