@@ -59,7 +59,13 @@ class ServoConfig:
                                        "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
                                        "gravity compensation")
     torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
+    phase_lock_s: float = opt(3.0, "at start, wait up to this long for the robot state and start the loop just "
+                                   "after it (same-host robot or sim); 0 = start at once")
     status_hz: float = opt(10.0, "ServoStatus rate, Hz (also sent on every mode change)")
+
+
+PHASE_MARGIN_NS = 800_000
+"""Servo tick this long after the robot's typical state publication (transport and scheduling)."""
 
 
 class ServoService:
@@ -95,9 +101,35 @@ class ServoService:
         node.subscribe("hands/command", HandCommand, self._on_hands)
         node.subscribe("servo/command", ServoCommand, self._on_command)
         node.add_counters(self.core.counters)
+        self._phase_lock(cfg.phase_lock_s)
         node.rate_loop(cfg.rate_hz, self.tick, name="servo")
         node.log.info("servo ready", extra={"profile": self.robot.profile.name, "joints": len(self.names),
                                             "params": path.name, "strategy": self.core.strategy})
+
+    def _phase_lock(self, wait_s: float) -> None:
+        """Start the loop just after the robot's state arrives (robot state on this host's clock).
+
+        Both loops then run on absolute deadlines of the same clock and stay in phase: each command
+        reaches the robot before its next tick (n = 1 in ``timing``), computed from a fresh state.
+        Without a robot state within ``wait_s`` the loop starts unlocked (the horizon still adapts).
+        """
+        if wait_s <= 0:
+            return
+        grid = self.core.grid
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline and not self.node.stop.is_set():
+            if grid.phase_ns is not None and len(grid._offsets) >= 20 and grid.local_clock:  # noqa: SLF001
+                break
+            time.sleep(0.02)
+        offset = grid.publish_offset_ns()
+        if offset is None or not grid.local_clock:
+            self.node.log.info("no robot state on this host's clock yet: servo loop not phase-locked")
+            return
+        target = grid.next_phase_time(time.monotonic_ns(), offset + PHASE_MARGIN_NS)
+        assert target is not None
+        while time.monotonic_ns() < target:
+            time.sleep(max(0.0, (target - time.monotonic_ns()) / 1e9 - 0.0002))
+        self.node.log.info("servo loop phase-locked to the robot state", extra={"offset_ms": round(offset / 1e6, 2)})
 
     # -------------------------------------------------------------- inputs (Zenoh threads)
     def _on_reference(self, msg: JointReference) -> None:

@@ -55,6 +55,21 @@ class TickGrid:
         centred = (arr - med + self.period_ns // 2) % self.period_ns - self.period_ns // 2
         self.phase_ns = int((med + int(centred.min())) % self.period_ns)
 
+    def publish_offset_ns(self) -> int | None:
+        """Median delay from a robot tick's start (the grid) to its state stamp."""
+        if self.phase_ns is None or not self._offsets:
+            return None
+        arr = np.fromiter(self._offsets, dtype=np.int64)
+        return int(np.median((arr - self.phase_ns) % self.period_ns))
+
+    def next_phase_time(self, now_ns: int, offset_ns: int) -> int | None:
+        """The first time after ``now_ns`` that sits ``offset_ns`` after a robot tick starts."""
+        if self.phase_ns is None:
+            return None
+        p = self.period_ns
+        base = now_ns - ((now_ns - self.phase_ns - offset_ns) % p)
+        return base + p
+
     def ticks_until_applied(self, state_stamp_ns: int, send_ns: int) -> int:
         """n: robot ticks starting after the state's tick up to and including the one that applies
         a command sent at ``send_ns``."""
