@@ -135,17 +135,21 @@ def test_push_moves_hand_further_floating_than_tracking(bus, start_service, refe
     references()
     _mode(status, "tracking")
     time.sleep(1.5)
+    n = len(status.messages)
     peak_track, _ = _push_and_measure(bus, talos, states, wrench, 1.5, 0.6)
+    r_track = max(m.residual for m in status.messages[n:])
     assert status.messages[-1].mode == "tracking"
     stiff.stop()
     status.clear()
     start_service("servo", *SERVO)
     _mode(status, "tracking")
     time.sleep(2.0)
+    n = len(status.messages)
     peak_float, _ = _push_and_measure(bus, talos, states, wrench, 1.5, 0.6)
+    r_float = max(m.residual for m in status.messages[n:])
     assert any(m.mode == "floating" for m in status.messages)
     print(f"\nPUSH hand_disp_tracking_mm={peak_track * 1000:.1f} hand_disp_floating_mm={peak_float * 1000:.1f} "
-          f"force_N={np.linalg.norm(PUSH):.0f}")
+          f"force_N={np.linalg.norm(PUSH):.0f} peak_residual_Nm_tracking={r_track:.1f} floating={r_float:.1f}")
     assert peak_float > 2.0 * peak_track
 
 
