@@ -3,23 +3,22 @@
 Starts the console on the test bus, plus the speech service when it is implemented. When
 ``python -m kagami.speech`` reports "not implemented yet" (exit code 3), the test bus answers
 each Utterance with a SpeechCommand itself, as a stand-in for the speech process. The servo is
-stood in for the same way: the test publishes ServoStatus (tracking, then estop once the
-console's ServoCommand arrives), exactly as the servo's contract says. The robot's joint state
-moves the left elbow so the page shows a live robot.
+always stood in for (a real servo needs a simulator or robot behind it): the test publishes
+ServoStatus (tracking, then estop once the console's ServoCommand arrives), as the servo's
+contract says. The test's JointState moves the left elbow so the page shows a live robot.
 """
 
 from __future__ import annotations
 
 import math
-import shutil
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, HandCommandSpec, JointState, LoopStats, RejectionSpec, ServoCommand,
-                             ServoStatus, SpeechCommand, Utterance)
+from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, HandCommandSpec, JointState, LoopStats,
+                             RejectionSpec, ServoCommand, ServoStatus, SourceControl, SpeechCommand, Utterance)
 from kagami.runtime.harness import ServiceProcess
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -123,13 +122,14 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     assert "rejected" in rejected.first.inner_text()
     print(f"parse and rejection shown {time.monotonic() - t0:.1f} s after page load", flush=True)
     page.get_by_role("button", name="EMERGENCY STOP").click()
-    servo.commands.wait_for(lambda c: c.action == "estop", timeout=20)
+    servo.commands.wait_for(lambda c: c.action == "estop" and c.header.source == "console", timeout=20)
     page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=20_000)
     assert page.locator("#mode-badge").inner_text().strip() == "E-STOP LATCHED"
     # the Esc key is an e-stop too (viser command-palette hotkey)
     page.mouse.click(300, 400)  # focus the 3-D view, not a text box
     page.keyboard.press("Escape")
-    servo.commands.wait_for(lambda c: c.action == "estop" and c is not servo.commands.messages[0], timeout=20)
+    servo.commands.wait_for(lambda _: sum(1 for c in servo.commands.messages
+                                          if c.action == "estop" and c.header.source == "console") >= 2, timeout=20)
     time.sleep(1.0)  # let the scene draw a few frames
     shot = artifacts_dir / "console.png"
     page.screenshot(path=str(shot))
@@ -143,6 +143,22 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     page.wait_for_timeout(3000)  # uPlot sizes itself once the tab is laid out
     page.screenshot(path=str(artifacts_dir / "console-plots.png"))
     print(f"services and plots tabs at {time.monotonic() - t0:.1f} s", flush=True)
+
+
+def robot_controls(page, bus_out: dict) -> None:
+    """Robot tab: each control publishes its message (hand, motion source, push the arm)."""
+    page.get_by_role("tab", name="Robot").click()
+    page.get_by_role("button", name="Push the arm").wait_for(timeout=20_000)
+    page.get_by_role("button", name="Open").first.click()
+    hand = bus_out["hands"].wait_for(lambda m: m.header.source == "console" and m.side == "left"
+                                     and m.action == "open", timeout=20)  # (speech sends one too)
+    assert hand.closure is None
+    page.get_by_role("button", name="Start").click()
+    src = bus_out["source"].wait_for(lambda m: m.action == "start", timeout=20)
+    assert src.source == "synthetic"
+    page.get_by_role("button", name="Push the arm").click()
+    push = bus_out["wrench"].wait_for(timeout=20)
+    assert push.body == "arm_left_7_link" and push.force == [-40.0, 0.0, 0.0] and push.duration_s == 0.5
 
 
 def second_browser(browser, url: str, first, pages: list) -> None:
@@ -179,6 +195,9 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
                                       describe=describe))
         bus.node.subscribe("speech/utterance", Utterance, answer)
     servo = StandInServo(bus)
+    bus_out = {"hands": bus.collect("hands/command", HandCommand),
+               "source": bus.collect("perception/control", SourceControl),
+               "wrench": bus.collect("sim/wrench", ExternalWrench)}
     stop = threading.Event()
     mover = threading.Thread(target=robot_motion, args=(bus, stop), daemon=True)
     mover.start()
@@ -189,6 +208,8 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
             other = None
             try:
                 operate(browser, url, servo, stand_in, artifacts_dir, pages)
+                robot_controls(pages[0], bus_out)
+                print(f"robot controls done at {time.monotonic() - t_start:.1f} s", flush=True)
                 # two browser processes: pages of one chromium share its software GPU and starve
                 other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
                 second_browser(other, url, pages[0], pages)
