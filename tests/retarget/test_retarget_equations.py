@@ -168,3 +168,24 @@ def test_distance_gradient_matches_paper_formula_and_coal_finite_differences(tal
         e[j] = eps
         fd = (dist(q + e) - dist(q - e)) / (2 * eps)
         assert np.allclose(G[:, c], fd, atol=1e-5)
+
+
+def test_distance_change_bounds_hold(talos):
+    """Both broad-phase bounds really bound how much any pair's exact distance changes."""
+    ik = talos.indices(talos.profile.ik_joints)
+    sc = SelfCollision(talos, ik)
+    from kagami.retarget.collision import all_distances
+    rng = np.random.default_rng(5)
+    model = talos.model
+    for _ in range(15):
+        q0 = talos.q_reference.copy()
+        q0[ik] += rng.uniform(-0.4, 0.4, len(ik))
+        q0 = np.clip(q0, talos.lower, talos.upper)
+        q1 = np.clip(q0 + rng.normal(0, 0.05, model.nq), talos.lower, talos.upper)
+        d0, d1 = all_distances(talos, q0), all_distances(talos, q1)
+        a, b = model.createData(), model.createData()
+        pin.forwardKinematics(model, a, q0)
+        pin.forwardKinematics(model, b, q1)
+        change = np.abs(d1 - d0)
+        assert np.all(change <= sc.motion_bound(q1 - q0) + 1e-6)
+        assert np.all(change <= sc.displacement_bound(a, b) + 1e-6)

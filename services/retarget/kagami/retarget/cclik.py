@@ -273,8 +273,10 @@ class CCLIK:
         """Exact distances at q of every pair the motion bound cannot rule out; and the violators."""
         margin = self.profile.collision.safety_margin
         act = self.profile.collision.activation_distance
-        lb = self.lower_bound - self.collision.motion_bound(q - self.q)
         pin.forwardKinematics(self.model, self.check_data, q)
+        change = np.minimum(self.collision.motion_bound(q - self.q),
+                            self.collision.displacement_bound(self.data, self.check_data))
+        lb = self.lower_bound - change
         found = self.collision.distances(self.check_data, np.flatnonzero(lb < act))
         bad = np.flatnonzero(found.distance < floor[found.pairs] - 1e-9)
         return found, _take(found, bad), lb

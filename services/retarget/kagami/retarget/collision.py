@@ -1,9 +1,9 @@
 """Self-collision distances and their gradients (paper Eqs. 9-16), with coal on convex geometry.
 
 Broad phase (temporal): every pair keeps a lower bound of its distance; after an exact check it is
-the distance, and each step lowers it by a bound on how far the step can move the pair's bodies
-relative to each other (Σ|Δq_i|·R_i over the joints moving exactly one of the two, R_i the reach of
-joint i). Only pairs whose bound is under the activation distance go to coal (GJK on convex hulls
+the distance, and each step lowers it by a bound on how much the step can change it: the smaller of
+Σ|Δq_i|·R_i(g) over the joints moving exactly one of the two geometries (R_i(g) a posture-free
+reach of joint i) and the world displacement of the two bounding spheres between the postures. Only pairs whose bound is under the activation distance go to coal (GJK on convex hulls
 or capsules, through Pinocchio's ``computeDistance``). For those,
 Eq. 10 gives the distance gradient from the nearest points and the point Jacobians:
 
@@ -143,6 +143,19 @@ class SelfCollision:
     @property
     def n_pairs(self) -> int:
         return len(self.pair_a)
+
+    def displacement_bound(self, data0: pin.Data, data1: pin.Data) -> np.ndarray:
+        """Per pair, a bound on how much its distance differs between two postures (both after FK):
+        D_a + D_b, D_g = |Δc_g| + r_g ||ΔR_g||_F, the largest displacement of any point of g's
+        bounding sphere (centre c_g, radius r_g) in the world frame."""
+        if self.n_pairs == 0:
+            return np.zeros(0)
+        h0 = np.array([m.homogeneous for m in data0.oMi])[self.joint_of]
+        h1 = np.array([m.homogeneous for m in data1.oMi])[self.joint_of]
+        dc = np.einsum("gij,gj->gi", h1[:, :3, :3] - h0[:, :3, :3], self.centres) + (h1[:, :3, 3] - h0[:, :3, 3])
+        d_rot = np.sqrt(np.sum((h1[:, :3, :3] - h0[:, :3, :3]) ** 2, axis=(1, 2)))
+        disp = np.linalg.norm(dc, axis=1) + self.radii * d_rot
+        return disp[self.pair_a] + disp[self.pair_b]
 
     def distances(self, data: pin.Data, candidates: np.ndarray, within: float = np.inf) -> NearPairs:
         """Exact (coal) distances of the ``candidates`` pairs that are < ``within`` (data: after FK)."""
