@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kagami.protocol import ContactReport, ExternalWrench, JointCommand, JointState, ServoCommand, ServoStatus
+from kagami.protocol import (ContactReport, ExternalWrench, JointCommand, JointReference, JointState, ServoCommand,
+                             ServoStatus)
 
 from .conftest import Sine, hand_position, state_q  # noqa: TID252
 
@@ -157,6 +158,7 @@ def test_killed_reference_source_halts(bus, start_service, talos):
     start_service("sim")
     status = bus.collect("servo/status", ServoStatus)
     start_service("servo", "--state-timeout-s", "1.0")
+    refs = bus.collect("retarget/reference", JointReference)
     proc = subprocess.Popen([sys.executable, str(HERE / "ref_source.py"), *bus.client_args()],
                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
     try:
@@ -172,9 +174,10 @@ def test_killed_reference_source_halts(bus, start_service, talos):
         proc.send_signal(signal.SIGKILL)
         halted = status.wait_for(lambda m: m.mode == "halted" and m.header.stamp_ns > t_kill, 5)
         assert halted.reason == "reference stale"
-        delay = (halted.header.stamp_ns - t_kill) / 1e9
-        print(f"\nHALT after_kill_ms={delay * 1000:.0f}")
-        assert delay < 0.1 + 0.05  # the 100 ms timeout plus a few ticks
+        last = max(m.header.stamp_ns for m in refs.messages if m.header.stamp_ns <= halted.header.stamp_ns)
+        delay = (halted.header.stamp_ns - last) / 1e9
+        print(f"\nHALT after_last_reference_ms={delay * 1000:.0f} after_kill_ms={(halted.header.stamp_ns - t_kill) / 1e6:.0f}")
+        assert delay < 0.1 + 0.05  # the 100 ms timeout (from the last reference the servo got) plus a few ticks
     finally:
         if proc.poll() is None:
             proc.kill()
