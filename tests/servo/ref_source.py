@@ -11,13 +11,13 @@ import numpy as np
 from kagami.protocol import JointReference
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
-from kagami.servo.robot import ServoRobot
+from kagami.retarget.profile import load_profile
 
 
 def setup(node: Node, _cfg: None) -> None:
-    robot = ServoRobot.load("talos")
-    names = list(robot.names)
-    q0 = robot.q_reference
+    profile = load_profile("talos")  # names and reference posture only (no model build: fast start)
+    names = list(profile.reference_joints)
+    q0 = np.array([profile.reference_posture.get(n, 0.0) for n in names])
     i = names.index("arm_left_4_joint")
     pub = node.publisher("retarget/reference", JointReference)
     t0 = time.monotonic()
