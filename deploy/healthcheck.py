@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 
 from kagami.protocol import alive_key
 from kagami.runtime import config as cfgmod
@@ -20,9 +21,19 @@ from kagami.runtime.session import open_session
 
 
 def alive(session, robot: str, service_id: str, timeout_s: float) -> bool:  # noqa: ANN001 - a zenoh.Session
-    """True when the network answers a liveliness query for the service's token."""
-    replies = session.liveliness().get(alive_key(robot, service_id), timeout=timeout_s)
-    return any(reply.ok is not None for reply in replies)
+    """True when the network answers a liveliness query for the service's token within ``timeout_s``.
+
+    Asked again until then: a query sent just as the session or the token comes up can miss it.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        replies = session.liveliness().get(alive_key(robot, service_id), timeout=max(0.1, min(1.0, left)))
+        if any(reply.ok is not None for reply in replies):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.1)
 
 
 def main(argv: list[str] | None = None) -> int:

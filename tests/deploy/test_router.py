@@ -119,8 +119,11 @@ def test_router_carries_liveliness_and_logs_services(router) -> None:
             token = svc.liveliness().declare_token(alive_key(robot, "fakeless"))
             with changed:
                 assert changed.wait_for(lambda: ("fakeless", True) in events, 15), events
-            replies = list(watcher.liveliness().get(alive_key(robot, "fakeless"), timeout=5))
-            assert any(r.ok is not None for r in replies), "liveliness query through the router found no token"
+            found = False
+            deadline = time.monotonic() + 10
+            while not found and time.monotonic() < deadline:  # a query right after the token can miss it
+                found = any(r.ok is not None for r in watcher.liveliness().get(alive_key(robot, "fakeless"), timeout=1))
+            assert found, "liveliness query through the router found no token"
             proc.wait_output(f"service up\" robot={robot} service_id=fakeless", 15)
             token.undeclare()
             with changed:
@@ -196,3 +199,30 @@ def test_router_exits_with_an_error_when_its_port_is_taken(router) -> None:
         assert "cannot start the router" in proc.output(), proc.output()
     finally:
         proc.stop()
+
+
+def _healthcheck(endpoint: str, *args: str, robot: str = "talos") -> subprocess.CompletedProcess[str]:
+    """deploy/healthcheck.py as the containers run it: configured by KAGAMI_* environment only."""
+    env = {**os.environ, "KAGAMI_MODE": "client", "KAGAMI_CONNECT": endpoint, "KAGAMI_ROBOT": robot}
+    return subprocess.run([sys.executable, str(ROUTER_CONFIG.parent / "healthcheck.py"), *args], env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_healthcheck_sees_a_token_through_the_router_and_fails_without_one(router) -> None:
+    _, endpoint = router
+    robot = f"hc{uuid.uuid4().hex[:6]}"
+    assert _healthcheck(endpoint, "--router").returncode == 0
+    missing = _healthcheck(endpoint, "sync", robot=robot)
+    assert missing.returncode == 1 and f"kagami/{robot}/@alive/sync" in missing.stderr, missing.stderr
+    with client(endpoint) as svc:
+        token = svc.liveliness().declare_token(alive_key(robot, "sync"))
+        present = _healthcheck(endpoint, "sync", robot=robot)
+        assert present.returncode == 0, present.stderr
+        token.undeclare()
+
+
+def test_healthcheck_fails_when_no_router_answers() -> None:
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    for args in (("--router",), ("sync",)):
+        out = _healthcheck(dead, *args)
+        assert out.returncode == 1 and "cannot open Zenoh session" in out.stderr, out.stderr

@@ -99,7 +99,8 @@ def run(cfg: RouterConfig) -> int:
             watcher = session.liveliness().declare_subscriber(ALIVE_ALL, on_token, history=True)
         log.info(f"router listening on {', '.join(listen)}",
                  extra={"listen": ",".join(listen), "zid": str(session.info.zid()), "config": cfg.config or "(built-in)"})
-        stop.wait()
+        while not stop.wait(0.25):  # a timed wait: a signal taken by one of Zenoh's threads wakes no
+            pass                    # untimed wait, and Python runs its handler only on the main thread
         log.info("stopping")
     finally:
         if watcher is not None:
