@@ -59,7 +59,13 @@ def test_frames_in_references_out_invalid_holds(bus, start_service):
     # one reference per frame (the transport may drop a few under load: congestion control DROP),
     # each carrying its frame's trace as origin, never twice
     assert set(origins) <= seqs and len(origins) == len(set(origins))
-    assert len(set(origins)) >= 0.8 * len(sent), (len(origins), svc.output()[-1500:])
+    # under overload the service supersedes (skips, and counts) frames it had no time for:
+    # latency beats completeness; what is neither answered nor counted as superseded was lost
+    # by the transport
+    after = time.monotonic_ns()
+    superseded = health.wait_for(lambda h: h.header.stamp_ns > after, timeout=15).counters.get("frames_superseded", 0)
+    assert len(set(origins)) + superseded >= 0.8 * len(sent), (len(origins), superseded, svc.output()[-1500:])
+    assert len(set(origins)) >= 0.5 * len(sent), (len(origins), superseded)
     assert all(m.header.origin.source == pub.node.service_id for m in refs.messages)
     last = max((m for m in refs.messages if m.header.origin is not None), key=lambda m: m.header.origin.seq)
     assert last.names == list(profile.reference_joints)
