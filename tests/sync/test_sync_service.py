@@ -218,3 +218,30 @@ def test_restarted_publisher_is_followed(bus, sync) -> None:
         assert f.body_valid
     h = health.wait_for(lambda m: m.counters.get("body_restart", 0) >= 1, timeout=10)
     assert h.counters.get("body_out_of_order", 0) == 0
+
+
+def test_servo_stop_from_the_console_clears_nudges(bus, sync) -> None:
+    """An e-stop sent straight to the servo (console button, not speech) also clears the nudges."""
+    from kagami.protocol import ServoCommand
+
+    _, frames, _ = sync
+    speech = bus.publisher("speech/command", SpeechCommand)
+    servo = bus.publisher("servo/command", ServoCommand)
+    assert speech.wait_matched(10) and servo.wait_matched(10)
+    nudge = SpeechCommand(header=speech.header(), text="move right hand up 2 cm",
+                          command=NudgeSpec(descriptor="right_wrist", displacement=[0.0, 0.0, 0.02]))
+    deadline = time.monotonic() + 10
+    while not any(f.nudges for f in frames.messages):
+        assert time.monotonic() < deadline
+        speech.put(nudge)
+        time.sleep(0.2)
+    t_stop = time.monotonic_ns()
+    deadline = time.monotonic() + 10
+    while True:  # repeat until seen: a put may be lost on a loaded machine
+        servo.put(ServoCommand(header=servo.header(), action="estop", reason="console button"))
+        try:
+            f = frames.wait_for(lambda f: f.header.stamp_ns > t_stop and not f.nudges, timeout=1.0)
+            break
+        except TimeoutError:
+            assert time.monotonic() < deadline, "nudges not cleared by the servo e-stop"
+    assert f.selected is None

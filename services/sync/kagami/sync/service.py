@@ -1,7 +1,8 @@
 """Kagami sync service: aligns the multirate motion streams into task frames (paper Section II-A).
 
 Subscribes ``human/keypoints`` (BodyKeypoints, ~14 Hz), ``human/head`` (HeadPose, ~20 Hz) and
-``speech/command`` (SpeechCommand: nudges; stop / e-stop / reset clear them) and publishes a
+``speech/command`` (SpeechCommand: nudges; stop / e-stop / reset clear them) and ``servo/command``
+(ServoCommand from any source: stop / estop / reset clear the nudges too), and publishes a
 TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``.
 The frame's ``header.origin`` is the trace of the newest keypoints it used.
 """
@@ -14,7 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
-from kagami.protocol import BodyKeypoints, HeadPose, SpeechCommand, TaskFrame
+from kagami.protocol import BodyKeypoints, HeadPose, ServoCommand, SpeechCommand, TaskFrame
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
@@ -66,6 +67,7 @@ class Sync:
         node.subscribe("human/keypoints", BodyKeypoints, self.on_keypoints)
         node.subscribe("human/head", HeadPose, self.on_head)
         node.subscribe("speech/command", SpeechCommand, self.on_speech)
+        node.subscribe("servo/command", ServoCommand, self.on_servo_command)
         node.rate_loop(cfg.rate_hz, self.tick, name="frames")
         node.add_counters(self.counters)
 
@@ -82,6 +84,12 @@ class Sync:
     def on_speech(self, msg: SpeechCommand) -> None:
         with self.lock:
             self.core.on_speech(msg, time.monotonic_ns())
+
+    def on_servo_command(self, msg: ServoCommand) -> None:
+        """A stop / e-stop / reset from any source (the console's buttons too) clears the nudges."""
+        if msg.action in ("stop", "estop", "reset"):
+            with self.lock:
+                self.core.clear_nudges(time.monotonic_ns())
 
     def tick(self, now_ns: int) -> None:
         with self.lock:
