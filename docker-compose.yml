@@ -9,14 +9,14 @@
 #   deploy/base/build-base.sh && export KAGAMI_BASE_IMAGE=kagami-base:bookworm
 #
 # Host-side settings (environment or an .env file beside this one), see deploy/README.md:
-#   KAGAMI_BASE_IMAGE   base image of the build        [python:3.11-slim-bookworm]
-#   KAGAMI_IMAGE        name of the built image        [kagami:latest]
-#   KAGAMI_ROBOT        robot namespace of every key   [talos]
-#   KAGAMI_LOG_LEVEL    debug | info | warning | error [info]
-#   KAGAMI_LOG_FORMAT   text | json                    [text]
-#   KAGAMI_BIND         host address of the published ports [127.0.0.1: this machine only]
-#   KAGAMI_ROUTER_HOST_PORT  host port of the router (tcp/HOST:PORT for tools outside) [7447]
-#   KAGAMI_CONSOLE_HOST_PORT host port of the console web page [8080]
+#   KAGAMI_BASE_IMAGE         base image of the build              [python:3.11-slim-bookworm]
+#   KAGAMI_IMAGE              name of the built image              [kagami:latest]
+#   KAGAMI_ROBOT              robot namespace of every key         [talos]
+#   KAGAMI_LOG_LEVEL          debug | info | warning | error       [info]
+#   KAGAMI_LOG_FORMAT         text | json                          [text]
+#   KAGAMI_BIND               host address of the published ports  [127.0.0.1: this machine only]
+#   KAGAMI_ROUTER_HOST_PORT   host port of the router (tools outside connect to tcp/HOST:PORT) [7447]
+#   KAGAMI_CONSOLE_HOST_PORT  host port of the console web page    [8080]
 # Service options: KAGAMI_<SERVICE>_<OPTION> in a service's `environment` (for example in a
 # docker-compose.override.yml); `docker compose run --rm sync python -m kagami.sync --help` lists them.
 
