@@ -18,7 +18,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .profile import ProfileError, RobotProfile
+from .profile import ProfileError, RobotProfile, srdf_disabled_pairs
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,20 +127,11 @@ def _link_allowed(name: str, patterns: tuple[str, ...]) -> bool:
     return not patterns or any(fnmatch.fnmatchcase(name, p) for p in patterns)
 
 
-def _srdf_disabled(srdf: str) -> set[frozenset[str]]:
-    import xml.etree.ElementTree as ET
-
-    out = set()
-    for el in ET.parse(srdf).getroot().iter("disable_collisions"):
-        out.add(frozenset((el.get("link1", ""), el.get("link2", ""))))
-    return out
-
-
 def _select_pairs(model: pin.Model, geom: pin.GeometryModel, profile: RobotProfile,
                   q_ref: np.ndarray) -> tuple[list[CollisionPair], dict[str, int]]:
     col = profile.collision
     links = [model.frames[o.parentFrame].name for o in geom.geometryObjects]
-    srdf = _srdf_disabled(str(profile.srdf_path)) if (col.use_srdf and profile.srdf_path) else set()
+    srdf = srdf_disabled_pairs(profile.srdf_path) if col.use_srdf else set()
     disabled = [(a, b) for a, b in col.disabled_pairs]
     data, gdata = model.createData(), geom.createData()
     pin.updateGeometryPlacements(model, data, geom, gdata, q_ref)

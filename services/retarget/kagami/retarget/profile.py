@@ -470,3 +470,11 @@ def build_model(profile: RobotProfile):  # noqa: ANN201 - returns kagami.retarge
     from .model import build_model as _build
 
     return _build(profile)
+
+
+def srdf_disabled_pairs(srdf: Path | str | None) -> set[frozenset[str]]:
+    """``<disable_collisions link1 link2>`` link pairs of an SRDF file (empty without one)."""
+    if srdf is None:
+        return set()
+    return {frozenset((el.get("link1", ""), el.get("link2", "")))
+            for el in ET.parse(srdf).getroot().iter("disable_collisions")}

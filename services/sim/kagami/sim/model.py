@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import fnmatch
 import re
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from kagami.retarget.profile import srdf_disabled_pairs
 
 from .actuator import PositionControlUnit, from_params, mujoco_gain_bias
 
@@ -129,14 +130,6 @@ def _with_compiler(urdf: str) -> str:
     end = urdf.index(">", start) + 1
     ext = '<mujoco><compiler fusestatic="false" discardvisual="true" balanceinertia="false"/></mujoco>'
     return urdf[:end] + ext + urdf[end:]
-
-
-def srdf_disabled_pairs(srdf: Path | None) -> set[frozenset[str]]:
-    """``<disable_collisions link1 link2>`` pairs of an SRDF file."""
-    if srdf is None:
-        return set()
-    root = ET.parse(srdf).getroot()
-    return {frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")}
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
