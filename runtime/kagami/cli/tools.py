@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import threading
 import time
@@ -18,32 +17,19 @@ from kagami.protocol import keys as keymod
 from kagami.protocol import schema as schemamod
 from kagami.protocol.codec import parse_encoding, to_builtins
 
-from kagami.runtime import config as cfgmod
 from kagami.runtime.node import Node
-
-
-def _parser(prog: str, description: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=f"kagami {prog}", description=description)
-    cfgmod.add_arguments(parser, cfgmod.CommonConfig, group="connection options")
-    return parser
-
-
-def _node(args: argparse.Namespace, name: str) -> Node:
-    common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
-    if not common.service_id:
-        common = cfgmod.CommonConfig(**{**common.__dict__, "service_id": f"cli-{name}-{os.getpid()}"})
-    return Node(f"cli-{name}", common, announce=False)
+from kagami.runtime.tool import tool_node, tool_parser
 
 
 # ------------------------------------------------------------------ echo
 def echo_main(argv: Sequence[str]) -> int:
-    parser = _parser("echo", "Print every message on KEY as one JSON object per line (stdout); invalid "
+    parser = tool_parser("echo", "Print every message on KEY as one JSON object per line (stdout); invalid "
                      "payloads are reported on stderr and counted.")
     parser.add_argument("key", help="key suffix (human/keypoints), full key (kagami/talos/robot/state) or wildcard")
     parser.add_argument("-n", "--count", type=int, default=0, help="exit after N messages (0: until Ctrl-C)")
     parser.add_argument("--timeout", type=float, default=0.0, help="exit after this many seconds (0: never)")
     args = parser.parse_args(list(argv))
-    node = _node(args, "echo")
+    node = tool_node(args, "echo")
     full = resolve(node.robot, args.key)
     done = threading.Event()
     received = [0, 0]  # good, bad
@@ -89,14 +75,14 @@ def echo_main(argv: Sequence[str]) -> int:
 
 # ------------------------------------------------------------------ say
 def say_main(argv: Sequence[str]) -> int:
-    parser = _parser("say", "Publish TEXT as an Utterance (as if the operator said it) and print the speech "
+    parser = tool_parser("say", "Publish TEXT as an Utterance (as if the operator said it) and print the speech "
                      "service's parse or rejection.")
     parser.add_argument("text", nargs="+", help="what the operator says, e.g. move right hand forward 5 cm")
     parser.add_argument("--operator", default="operator", help="operator name in the utterance")
     parser.add_argument("--wait", type=float, default=3.0, help="seconds to wait for a listener and for the parse")
     args = parser.parse_args(list(argv))
     text = " ".join(args.text)
-    node = _node(args, "say")
+    node = tool_node(args, "say")
     replies: list[SpeechCommand] = []
     got = threading.Event()
     try:
@@ -148,12 +134,12 @@ def collect_status(node: Node, wait_s: float) -> dict[str, dict]:
 
 
 def status_main(argv: Sequence[str]) -> int:
-    parser = _parser("status", "List the services alive on the network (liveliness tokens) with their "
+    parser = tool_parser("status", "List the services alive on the network (liveliness tokens) with their "
                      "message rates and error counts (ServiceHealth).")
     parser.add_argument("--wait", type=float, default=2.5, help="seconds to listen for health messages")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(list(argv))
-    node = _node(args, "status")
+    node = tool_node(args, "status")
     try:
         status = collect_status(node, args.wait)
     finally:

@@ -64,10 +64,10 @@ def info_main(argv: Sequence[str]) -> int:
 
 
 def push_main(argv: Sequence[str]) -> int:
-    from kagami.cli.tools import _node, _parser
+    from kagami.runtime.tool import tool_node, tool_parser
     from kagami.protocol import DecodeError, ExternalWrench, decode, encode
 
-    parser = _parser("sim push", "Push a robot body of a running sim (publishes an ExternalWrench on sim/wrench).")
+    parser = tool_parser("sim push", "Push a robot body of a running sim (publishes an ExternalWrench on sim/wrench).")
     parser.add_argument("body", help="robot link, e.g. gripper_left_base_link")
     parser.add_argument("force", nargs=3, type=float, metavar="F", help="force x y z, newtons, world frame")
     parser.add_argument("--torque", nargs=3, type=float, default=[0.0, 0.0, 0.0], metavar="T", help="torque, N m")
@@ -76,7 +76,7 @@ def push_main(argv: Sequence[str]) -> int:
     args = parser.parse_args(list(argv))
     try:
         msg_args = dict(body=args.body, force=list(args.force), torque=list(args.torque), duration_s=args.duration)
-        node = _node(args, "sim-push")
+        node = tool_node(args, "sim-push")
     except ValueError as exc:
         print(f"kagami sim push: {exc}", file=sys.stderr)
         return 2

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-import os
 import queue
 import sys
 import threading
@@ -18,16 +16,10 @@ import zenoh
 
 from kagami.protocol import TOPICS, DecodeError, decode, topic_for_key
 
-from kagami.runtime import config as cfgmod
-from kagami.runtime.node import Node
+from kagami.runtime.tool import tool_node, tool_parser
 from kagami.runtime.shutdown import install_signal_handlers
 from .rrd import read_raw
 from .scene import REPLAYABLE, logs_for, raw_entity
-
-
-def _node(args: argparse.Namespace, name: str, announce: bool) -> Node:
-    common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
-    return Node(name, common, announce=announce)
 
 
 class Writer:
@@ -85,10 +77,9 @@ class Writer:
 
 
 def record_main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog="kagami record", description="Subscribe to every Kagami stream and "
+    parser = tool_parser("record", "Subscribe to every Kagami stream and "
                                      "write a rerun recording (.rrd): the robot posed over time, the human "
                                      "keypoints, references, modes and plots. Open it with `rerun OUT.rrd`.")
-    cfgmod.add_arguments(parser, cfgmod.CommonConfig, group="connection options")
     parser.add_argument("out", type=Path, help="output .rrd file")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: on Ctrl-C)")
     parser.add_argument("--pose-hz", type=float, default=30.0, help="rate at which the robot meshes are posed")
@@ -98,7 +89,7 @@ def record_main(argv: Sequence[str]) -> int:
     if args.out.suffix != ".rrd":
         print("kagami record: the output file must end in .rrd", file=sys.stderr)
         return 2
-    node = _node(args, "recorder", announce=True)
+    node = tool_node(args, "recorder", announce=True)
     poser = None
     if not args.no_robot:
         from kagami.retarget.model import build_model
@@ -144,10 +135,9 @@ def record_main(argv: Sequence[str]) -> int:
 
 
 def replay_main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog="kagami replay", description="Feed the human streams of a recording "
+    parser = tool_parser("replay", "Feed the human streams of a recording "
                                      "(keypoints, head pose, utterances) back into the stack with their "
                                      "original timing, re-stamped as new messages.")
-    cfgmod.add_arguments(parser, cfgmod.CommonConfig, group="connection options")
     parser.add_argument("recording", type=Path, help=".rrd file written by kagami record")
     parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
     parser.add_argument("--only", default=",".join(REPLAYABLE), help="comma-separated keys to replay")
@@ -169,7 +159,7 @@ def replay_main(argv: Sequence[str]) -> int:
     if not events:
         print(f"kagami replay: {args.recording} holds no {', '.join(only)} messages", file=sys.stderr)
         return 1
-    node = _node(args, "replay", announce=True)
+    node = tool_node(args, "replay", announce=True)
     stop = threading.Event()
     install_signal_handlers(stop)
     pubs = {k: node.publisher(k, topic_for_key(f"kagami/x/{k}").message) for k in only}
