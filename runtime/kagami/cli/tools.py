@@ -63,8 +63,11 @@ def echo_main(argv: Sequence[str]) -> int:
     from kagami.runtime.shutdown import install_signal_handlers
     install_signal_handlers(done)
     sub = node.session.declare_subscriber(full, on_sample)
+    deadline = time.monotonic() + args.timeout if args.timeout else None
     try:
-        done.wait(args.timeout or None)
+        while not done.wait(0.25):  # timed: signals are handled when the main thread wakes
+            if deadline is not None and time.monotonic() >= deadline:
+                break
     finally:
         sub.undeclare()
         node.close()

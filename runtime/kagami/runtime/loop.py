@@ -51,23 +51,26 @@ class LoopTimer:
         self.missed += slots
 
     def stats(self) -> LoopStats:
-        def pct(values: deque[float], q: float) -> float:
-            return float(np.percentile(np.fromiter(values, float), q)) if values else 0.0
+        """Statistics of the window; safe to call from another thread while the loop records."""
+        def pct(values: np.ndarray, q: float) -> float:
+            return float(np.percentile(values, q)) if values.size else 0.0
+        periods = np.array(tuple(self._periods), dtype=float)  # tuple(): one C-level copy, no mutation race
+        compute = np.array(tuple(self._compute), dtype=float)
         period_ms = self.period_ns / 1e6
-        jitter = deque((abs(p - period_ms) for p in self._periods), maxlen=self.window)
+        jitter = np.abs(periods - period_ms)
         return LoopStats(
             rate_hz=self.rate_hz, ticks=self.ticks, missed=self.missed,
-            period_ms_p50=pct(self._periods, 50) if self._periods else period_ms,
+            period_ms_p50=pct(periods, 50) if periods.size else period_ms,
             jitter_ms_p50=pct(jitter, 50), jitter_ms_p99=pct(jitter, 99),
-            compute_ms_p50=pct(self._compute, 50), compute_ms_p99=pct(self._compute, 99),
+            compute_ms_p50=pct(compute, 50), compute_ms_p99=pct(compute, 99),
         )
 
     def jitter_samples_ms(self) -> np.ndarray:
         """|period - nominal| of every tick in the window (for benchmarks)."""
-        return np.abs(np.fromiter(self._periods, float) - self.period_ns / 1e6)
+        return np.abs(np.array(tuple(self._periods), dtype=float) - self.period_ns / 1e6)
 
     def compute_samples_ms(self) -> np.ndarray:
-        return np.fromiter(self._compute, float)
+        return np.array(tuple(self._compute), dtype=float)
 
 
 def sleep_until(deadline_ns: int, stop: threading.Event | None = None) -> bool:

@@ -205,7 +205,10 @@ class Node:
             self.state = "ok"
         self._health.put(self.health())
         self.log.info("running", extra={"robot": self.robot, "id": self.service_id})
-        self.stop.wait()
+        # a timed wait: a signal taken by one of Zenoh's threads runs its Python handler only when
+        # the main thread wakes up
+        while not self.stop.wait(0.25):
+            pass
 
     def close(self) -> None:
         """Stop loops, undeclare everything, close the session (idempotent)."""

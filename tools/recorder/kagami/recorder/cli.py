@@ -118,7 +118,10 @@ def record_main(argv: Sequence[str]) -> int:
     print(f"kagami record: recording kagami/{node.robot}/** to {args.out} "
           f"({'for %.0f s' % args.duration if args.duration else 'Ctrl-C to stop'})", file=sys.stderr)
     try:
-        stop.wait(args.duration or None)
+        deadline = time.monotonic() + args.duration if args.duration else None
+        while not stop.wait(0.25):  # timed: signals are handled when the main thread wakes
+            if deadline is not None and time.monotonic() >= deadline:
+                break
     finally:
         stop.set()
         for s in subs:
