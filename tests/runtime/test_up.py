@@ -3,6 +3,7 @@ and the whole command stops cleanly on SIGINT."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -60,3 +61,33 @@ def test_up_stops_cleanly_on_sigint() -> None:
     assert proc.returncode == 0, out
     assert "stopped" in out
     assert "Traceback" not in out
+
+
+def test_children_die_with_a_killed_supervisor() -> None:
+    """kagami up killed with SIGKILL (no chance to clean up) leaves no service behind."""
+    base = free_port() // 10 * 10 % 50000 + 10000
+    proc = subprocess.Popen([sys.executable, "-m", "kagami.cli", "up", "--only", "speech", "--base-port", str(base)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    child = None
+    try:
+        deadline = time.monotonic() + 60
+        while child is None and time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+            child = int(out[0]) if out else None
+            time.sleep(0.1)
+        assert child is not None, "no child process started"
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                os.kill(child, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(child, signal.SIGKILL)
+            raise AssertionError("the speech service outlived its killed supervisor")
+    finally:
+        if proc.poll() is None:
+            proc.kill()

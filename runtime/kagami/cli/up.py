@@ -41,6 +41,16 @@ class Child:
     threads: list[threading.Thread] = field(default_factory=list)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM when ``kagami up`` dies, even by SIGKILL (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: children are still stopped on a normal exit
+        pass
+
+
 def _pump(child: Child, stream, out_lock: threading.Lock, on_line) -> None:  # noqa: ANN001
     for raw in iter(stream.readline, b""):
         line = raw.decode(errors="replace").rstrip()
@@ -76,7 +86,7 @@ class Supervisor:
 
     def start(self, child: Child) -> None:
         child.proc = subprocess.Popen(child.cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
+                                      start_new_session=True, preexec_fn=_die_with_parent)
         child.started = time.monotonic()
         t = threading.Thread(target=_pump, args=(child, child.proc.stdout, self.out_lock, self._on_line), daemon=True)
         t.start()
