@@ -41,6 +41,24 @@ def test_fifo_absorbs_arrival_jitter_and_keeps_order():
     assert f.counters.underruns == 0
 
 
+def test_fifo_burst_adds_no_lasting_latency():
+    """One entry in and one out per tick: after a burst the level must come back to ``depth``,
+    otherwise every later reference waits the burst's length (latency grows to ``capacity``)."""
+    f: JitterFifo[int] = JitterFifo(depth=2, capacity=8)
+    seq = 0
+    for _ in range(6):  # a burst of 6 at once
+        _push(f, seq, seq)
+        seq += 1
+    for tick in range(20):  # then steady: one arrival per tick
+        _push(f, seq, seq)
+        seq += 1
+        released = f.pop()
+        assert len(f) <= f.depth
+    assert released == seq - 1 - f.depth  # the newest released trails the newest pushed by depth ticks
+    assert f.counters.drained == 4  # 7 queued at the first release: 1 released, 4 skipped, depth 2 kept
+    assert f.counters.underruns == 0
+
+
 def test_fifo_underrun_repeats_last_and_reprimes():
     f: JitterFifo[int] = JitterFifo(depth=2, capacity=8)
     assert f.pop() is None

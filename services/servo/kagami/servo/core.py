@@ -316,5 +316,5 @@ class ServoCore:
 
     def counters(self) -> dict[str, int]:
         c = self.fifo.counters
-        return {**self.stats, "fifo_underruns": c.underruns, "fifo_overflows": c.overflows,
+        return {**self.stats, "fifo_underruns": c.underruns, "fifo_overflows": c.overflows, "fifo_drained": c.drained,
                 "ref_out_of_order": c.out_of_order, "observer_resets": self.observer.resets}

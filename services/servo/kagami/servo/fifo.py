@@ -4,7 +4,10 @@ References arrive over the network with arrival jitter; the servo consumes exact
 The FIFO is primed to ``depth`` entries before it releases any (``depth`` ticks of added latency
 absorb up to that much jitter), then releases the oldest entry each tick. When it runs dry the
 last released entry is repeated (an *underrun*, counted) and the FIFO re-primes; when it holds more
-than ``capacity`` entries the oldest are dropped (an *overflow*, counted) so latency stays bounded.
+than ``capacity`` entries the oldest are dropped (an *overflow*, counted). After each release at
+most ``depth`` entries stay queued: a burst of arrivals would otherwise leave the level (and the
+latency) raised for good, since one entry arrives and one leaves per tick; the surplus oldest
+entries are skipped (*drained*, counted), so the FIFO adds at most ``depth + 1`` ticks of latency.
 Entries older than the last accepted one from the same source (by sequence number and stamp) are
 rejected as out of order. Thread safe: pushes come from network threads, pops from the loop.
 """
@@ -26,6 +29,7 @@ class FifoCounters:
     underruns: int = 0
     overflows: int = 0
     out_of_order: int = 0
+    drained: int = 0
 
 
 class JitterFifo(Generic[T]):
@@ -72,6 +76,9 @@ class JitterFifo(Generic[T]):
                 if self._items:
                     self._last = self._items.popleft()
                     self.counters.popped += 1
+                    while len(self._items) > self.depth:  # keep the latency at most depth + 1 ticks
+                        self._items.popleft()
+                        self.counters.drained += 1
                     return self._last
                 self._primed = False
                 self.counters.underruns += 1
