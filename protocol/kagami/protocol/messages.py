@@ -49,7 +49,7 @@ class Header(Struct, frozen=True, forbid_unknown_fields=True):
     """
 
     source: Name
-    seq: Annotated[int, Meta(ge=0)]
+    seq: Annotated[int, Meta(ge=0, description="per-service sequence number, increasing (gaps allowed)")]
     stamp_ns: Annotated[int, Meta(ge=0, description="source monotonic clock (CLOCK_MONOTONIC), ns")]
     wall_ns: Annotated[int, Meta(ge=0, description="source wall clock (Unix epoch), ns")]
     origin: Trace | None = None

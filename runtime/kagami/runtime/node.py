@@ -41,8 +41,6 @@ class Publisher(Generic[M]):
         self.suffix = suffix
         self.key = key(node.robot, suffix)
         self.message_type = message_type
-        self._seq = 0
-        self._lock = threading.Lock()
         self._pub = node.session.declare_publisher(
             self.key, encoding=zenoh.Encoding(encoding_string(message_type)),
             congestion_control=zenoh.CongestionControl.DROP, express=express,
@@ -50,11 +48,9 @@ class Publisher(Generic[M]):
             reliability=zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT)
 
     def header(self, origin: Trace | None = None) -> Header:
-        """Next header for this publisher (origin: the newest upstream input's trace)."""
-        with self._lock:
-            seq = self._seq
-            self._seq += 1
-        return new_header(self.node.service_id, seq, origin)
+        """Next header (origin: the newest upstream input's trace). Sequence numbers are counted per
+        service, across all its publishers, so ``(source, seq)`` names one message."""
+        return new_header(self.node.service_id, self.node.next_seq(), origin)
 
     def put(self, message: M) -> None:
         if not isinstance(message, self.message_type):
@@ -100,6 +96,8 @@ class Node:
         self.state = "starting"
         self.message = ""
         self.loops: list[RateLoop] = []
+        self._seq = 0
+        self._seq_lock = threading.Lock()
         self._declared: list[object] = []
         self._last_error_log: dict[str, float] = {}
         self._health_extra: list[Callable[[], dict[str, int]]] = []
@@ -110,6 +108,13 @@ class Node:
         self._declared.append(self._health)
 
     # -------------------------------------------------------------- publish / subscribe
+    def next_seq(self) -> int:
+        """The next header sequence number of this service (shared by all its publishers)."""
+        with self._seq_lock:
+            seq = self._seq
+            self._seq += 1
+        return seq
+
     def publisher(self, suffix: str, message_type: type[M], **kw: object) -> Publisher[M]:
         pub = Publisher(self, suffix, message_type, **kw)  # type: ignore[arg-type]
         self._declared.append(pub)
