@@ -65,3 +65,4 @@ def test_embedded_stack_defaults() -> None:
     assert zc.get_json("scouting/multicast/enabled") is False or zc.get_json("scouting/multicast/enabled") == "false"
     with pytest.raises(ValueError, match="--connect"):
         zenoh_config(c.ZenohConfig(mode="client"), "sync")
+

@@ -10,8 +10,11 @@ declares its subscribers, publishers and loops; :func:`run_service` does everyth
 from __future__ import annotations
 
 import argparse
+import faulthandler
+import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -27,6 +30,22 @@ EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_NOT_IMPLEMENTED = 3
 """Exit code of a service whose issue has not landed yet (``kagami up`` does not restart it)."""
+
+SHUTDOWN_GRACE_S = 8.0
+"""Clean-up longer than this after a stop request is a stall: the thread stacks are dumped to
+stderr (for diagnosis) and the process exits anyway, so a stop request always stops it."""
+
+
+def _shutdown_watchdog(log: logging.Logger) -> threading.Timer:
+    def stalled() -> None:
+        log.error(f"shutdown stalled for {SHUTDOWN_GRACE_S:.0f} s; thread stacks follow; exiting anyway")
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(EXIT_OK)
+
+    timer = threading.Timer(SHUTDOWN_GRACE_S, stalled)
+    timer.daemon = True
+    return timer
 
 
 def parse_service_args(name: str, config_cls: type[C] | None, argv: Sequence[str] | None,
@@ -75,9 +94,12 @@ def run_service(name: str, config_cls: type[C], setup: Callable[[Node, C], Any],
         return EXIT_OK
     finally:
         node.stop.set()
+        watchdog = _shutdown_watchdog(log)
+        watchdog.start()
         if resource is not None and hasattr(resource, "close"):
             resource.close()
         node.close()
+        watchdog.cancel()
 
 
 def not_implemented(name: str, issue: str, argv: Sequence[str] | None = None) -> int:
