@@ -9,6 +9,7 @@ change. The control logic is :mod:`kagami.servo.core`; see services/servo/README
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass
@@ -81,13 +82,8 @@ class ServoService:
         if not path.is_file():
             raise ValueError(f"no unit parameter file {path}: run `kagami servo identify` with the robot (or sim) up")
         unit = UnitParams.load(path)
-        core_cfg = CoreConfig(
-            rate_hz=cfg.rate_hz, kp=cfg.kp, ref_timeout_s=cfg.ref_timeout_s, state_timeout_s=cfg.state_timeout_s,
-            blend_s=cfg.blend_s, fifo_depth=cfg.fifo_depth, fifo_capacity=cfg.fifo_capacity,
-            observer_gain=cfg.observer_gain, contact_threshold=cfg.contact_threshold,
-            contact_release=cfg.contact_release, contact_ticks=cfg.contact_ticks, lead_s=cfg.lead_s, adaptive_lead=cfg.adaptive_lead, predict_acceleration=cfg.predict_acceleration, robot_period_s=cfg.robot_period_s, unit_delay_s=cfg.unit_delay_s,
-            strategy=cfg.strategy, auto_start=cfg.auto_start,
-            friction_model=cfg.friction_model, floating_damping=cfg.floating_damping)
+        # every core setting is a service option of the same name: copy them all (none can be missed)
+        core_cfg = CoreConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(CoreConfig)})
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
                               core_cfg)
         self.names = list(self.robot.names)
