@@ -115,7 +115,8 @@ def test_computed_torque_gives_critically_damped_error_in_mujoco(robot, sim):
 
 def test_momentum_observer_recovers_external_torque(robot, sim):
     """r → τ_ext through a first-order filter: r(t) ≈ τ_ext (1 − e^{−K t}), sampled at 200 Hz while a
-    1 kHz PD controller (the role of the position unit) resists the push."""
+    200 Hz computed-torque controller (torque held between samples, as the robot holds a command)
+    resists the push."""
     m = sim.model
     m.opt.timestep = 0.001
     data = mujoco.MjData(m)
@@ -137,10 +138,12 @@ def test_momentum_observer_recovers_external_torque(robot, sim):
         time = k * 0.001
         q, qd = data.qpos[qadr].copy(), data.qvel[dadr].copy()
         t = robot.dynamics.terms(q, qd, coriolis_matrix=True)
-        tau = computed_torque(t.H, t.c, t.g, resolved_acceleration(gains, q_r, zero, zero, q, qd))
-        if k % 5 == 0:  # the observer samples state and actuator torque at 200 Hz
+        if k % 5 == 0:  # 200 Hz: the observer samples state and actuator torque, then a new torque
+            # is computed and held for the next 5 ms (as the servo's command is held by the robot), so
+            # the torque sample is the one of the interval that ends at the sample, as a robot reports it
             r = obs.update(time, t.H, t.C, t.g, qd, tau)
             history.append((time, r.copy()))
+            tau = computed_torque(t.H, t.c, t.g, resolved_acceleration(gains, q_r, zero, zero, q, qd))
         tau_ext[:] = 0.0
         if time >= 0.3:
             tau_ext[i_sh], tau_ext[i_el] = 8.0, -3.0
@@ -151,7 +154,8 @@ def test_momentum_observer_recovers_external_torque(robot, sim):
         if tt >= 0.3 + 0.15:  # 6 time constants after the step
             want = np.zeros(n)
             want[i_sh], want[i_el] = 8.0, -3.0
-            np.testing.assert_allclose(r, want, atol=0.3, err_msg=f"t={tt:.3f}")
+            # 0.35: the held torque steps make the transient's smooth terms change in steps too
+            np.testing.assert_allclose(r, want, atol=0.35, err_msg=f"t={tt:.3f}")
     # first-order response: at one time constant after the step, ~63 % of the step
     near = min(history, key=lambda h: abs(h[0] - (0.3 + 1.0 / K)))
     assert 0.5 * 8.0 < near[1][i_sh] < 0.8 * 8.0

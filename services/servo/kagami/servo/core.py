@@ -41,6 +41,9 @@ ACC_PREDICT_MAX = 50.0
 """rad/s²: bound on the acceleration used to predict the hold interval."""
 FRICTION_EPS = 0.02
 """rad/s: velocity scale of the smoothed Coulomb friction sign."""
+STATE_BACKLOG = 64
+"""Robot states kept for the observer between two ticks (320 ms at 200 Hz); beyond, the oldest are
+dropped (``observer_states_dropped``) and the observer restarts."""
 
 
 @dataclass(frozen=True)
@@ -135,6 +138,9 @@ class ServoCore:
         self._lock = threading.Lock()
         self._state: Sample | None = None
         self._observed: Sample | None = None
+        self._backlog: deque[Sample] = deque(maxlen=STATE_BACKLOG)
+        """Every state since the last tick, oldest first: the observer integrates each of them."""
+        self._backlog_lost = False
         self._commands: deque[modes.Command] = deque(maxlen=16)
         self._blend: Blend | None = None
         self._hold: np.ndarray | None = None
@@ -145,7 +151,7 @@ class ServoCore:
         self.coulomb = dyn.model.friction[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
-                      "position_holds": 0}
+                      "position_holds": 0, "observer_states_dropped": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -163,6 +169,10 @@ class ServoCore:
                 self.stats["state_rejected"] += 1
                 raise ValueError("robot state out of order (stamp not newer than the last one)")
             self._state = s
+            if len(self._backlog) == self._backlog.maxlen:
+                self.stats["observer_states_dropped"] += 1
+                self._backlog_lost = True
+            self._backlog.append(s)
             self.grid.observe(stamp_ns, recv_ns)
 
     def on_reference(self, names: list[str], q: list[float], qd: list[float], qdd: list[float], *, source: str,
@@ -208,6 +218,18 @@ class ServoCore:
         if self.detector.update(self.residual) and not was:
             self.stats["contacts"] += 1
 
+    def _observe_backlog(self, backlog: list[Sample], lost: bool) -> None:
+        """Feed the observer every state that arrived since the last tick but the newest (which the
+        tick observes with its own dynamics terms). A loaded servo misses ticks while the robot keeps
+        publishing; observing only the newest state would integrate the torque of one interval
+        over several, and that error looks like contact."""
+        if lost:
+            self.observer.reset()
+        for s in backlog[:-1]:
+            t = self.dyn.terms(s.q, s.qd, coriolis_matrix=True)
+            if all_finite(t.H, t.C, t.g):
+                self._observe(s, t.H, t.C, t.g)  # type: ignore[arg-type]
+
     def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
         if self._hold is None:
             self._hold = q.copy()
@@ -220,6 +242,9 @@ class ServoCore:
             s = self._state
             commands = list(self._commands)
             self._commands.clear()
+            backlog = list(self._backlog)
+            self._backlog.clear()
+            lost, self._backlog_lost = self._backlog_lost, False
         if s is None:
             return None
         self.stats["ticks"] += 1
@@ -230,6 +255,7 @@ class ServoCore:
             if not all_finite(t.H, t.c, t.g, t.C):
                 raise FloatingPointError("non-finite dynamics terms")
             if state_fresh:
+                self._observe_backlog(backlog, lost)
                 self._observe(s, t.H, t.C, t.g)  # type: ignore[arg-type]
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
             fault, t = f"non-finite dynamics: holding ({exc})", None

@@ -36,28 +36,38 @@ class MomentumObserver:
         self._p0: np.ndarray | None = None
         self._integral = np.zeros(n)
         self._last_t: float | None = None
-        self._last_beta: np.ndarray | None = None
+        self._last_smooth = np.zeros(n)
         self.resets = 0
 
     def reset(self) -> None:
+        """Restart from the next sample (counted in ``resets`` when it was running)."""
+        if self._p0 is not None:
+            self.resets += 1
         self._p0 = None
         self._integral[:] = 0.0
         self.r[:] = 0.0
         self._last_t = None
-        self._last_beta = None
 
     def update(self, t: float, H: np.ndarray, C: np.ndarray, g: np.ndarray, qd: np.ndarray,
                tau: np.ndarray) -> np.ndarray:
-        """Feed one sample at time ``t`` (s); returns the residual r (N·m per joint).
+        """Feed one sample at time ``t`` (s, the state's stamp); returns the residual r (N·m per joint).
 
-        τ, q and q̇ are samples of continuous signals (the measured actuator torque), so the
-        integral uses the trapezoid rule between consecutive samples.
+        The integral advances by the *measured* interval dt = t − t_prev (never a nominal period:
+        under load states arrive 2–8 ms apart instead of 5 ms). The actuator torque is integrated
+        with the backward (zero-order-hold) rule ∫τ ≈ dt·τ(t_k): a position-controlled robot
+        applies each command at the start of its tick and holds it, so the torque reported with a
+        state is the torque of the interval that *ends* at that state, and it steps at the
+        interval's start. The state's smooth terms Ĉᵀq̇ − τ̂_g use the trapezoid rule. The
+        trapezoid rule on the torque would average the two ends of the interval instead, which is
+        wrong by Δτ·dt/2 at every torque step: under load (late commands, jumping reference
+        accelerations) torque steps of 90 N·m in 7 ms made that error 10 N·m, a false contact
+        (measured; see services/servo/README.md).
 
         A gap longer than ``max_gap_s`` (a lost or late state: the integral would be wrong, and a
         wrong integral looks like contact) or time going backwards restarts the observer.
         """
         p = H @ qd
-        beta = tau + C.T @ qd - g
+        smooth = C.T @ qd - g  # a function of the state: continuous, integrated with the trapezoid rule
         if self._p0 is None or self._last_t is None or not (0.0 < t - self._last_t <= self.max_gap_s):
             if self._p0 is not None:
                 self.resets += 1
@@ -65,12 +75,13 @@ class MomentumObserver:
             self._integral[:] = 0.0
             self.r[:] = 0.0
             self._last_t = t
-            self._last_beta = beta
+            self._last_smooth = smooth
             return self.r
         dt = t - self._last_t
         self._last_t = t
-        self._integral += dt * (0.5 * (beta + self._last_beta) + self.r)  # trapezoid on sampled signals
-        self._last_beta = beta
+        # zero-order hold on the held actuator torque, trapezoid on the state's smooth terms
+        self._integral += dt * (tau + 0.5 * (smooth + self._last_smooth) + self.r)
+        self._last_smooth = smooth
         self.r = self.gain * (p - self._p0 - self._integral)
         return self.r
 

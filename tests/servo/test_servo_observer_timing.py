@@ -1,0 +1,159 @@
+"""The observer's timing under load, as pure properties: held torque steps at irregular state
+stamps, gaps, every state between two ticks observed (however they are batched), and the contact
+debounce by its definition."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kagami.servo.core import STATE_BACKLOG, CoreConfig, ServoCore
+from kagami.servo.observer import ContactDetector, MomentumObserver
+from kagami.servo.robot import default_params_path
+from kagami.servo.transformer import UnitParams
+
+K = 40.0
+
+
+def _held_torque_run(stamps: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray, inertia: np.ndarray):
+    """Exact motion of decoupled rigid joints (Ĥ = diag(I), no Coriolis, no gravity) under a torque
+    held over each interval (t_{k-1}, t_k] (what a position-controlled robot does with a command),
+    plus an external torque; yields what a robot state reports: (t_k, q̇_k, τ_k)."""
+    qd = np.zeros(len(inertia))
+    yield stamps[0], qd.copy(), tau[0]
+    for k in range(1, len(stamps)):
+        qd = qd + (tau[k] + tau_ext[k]) / inertia * (stamps[k] - stamps[k - 1])
+        yield stamps[k], qd.copy(), tau[k]
+
+
+def _observe(samples, inertia: np.ndarray) -> np.ndarray:
+    n = len(inertia)
+    obs = MomentumObserver(n, K, max_gap_s=0.0225)
+    H, C, g = np.diag(inertia), np.zeros((n, n)), np.zeros(n)
+    return np.array([obs.update(t, H, C, g, qd, tau).copy() for t, qd, tau in samples])
+
+
+def test_held_torque_steps_at_irregular_stamps_give_no_residual_and_a_push_gives_a_first_order_one():
+    """Torque steps of up to ±60 N·m every state, states 2.5-7.5 ms apart (a loaded machine): the
+    residual stays at rounding level without an external torque, and follows r = τ_ext (1 − e^{−K t})
+    after one. The same samples read on a nominal 5 ms grid would give several N·m."""
+    rng = np.random.default_rng(3)
+    n_s = 300
+    stamps = np.cumsum(rng.uniform(0.0025, 0.0075, n_s))
+    inertia = np.array([0.05, 2.0])
+    tau = rng.uniform(-60, 60, (n_s, 2))
+    k_push = 200
+    tau_ext = np.zeros((n_s, 2))
+    tau_ext[k_push:] = [5.0, -12.0]
+    r = _observe(_held_torque_run(stamps, tau, tau_ext, inertia), inertia)
+    assert np.max(np.abs(r[:k_push])) < 1e-6
+    t = stamps[k_push:] - stamps[k_push - 1]
+    want = np.outer(1.0 - np.exp(-K * t), [5.0, -12.0])
+    assert np.max(np.abs(r[k_push:] - want)) < 0.12 * 12.0  # discrete first order vs continuous
+    assert np.all(np.abs(r[-20:] - [5.0, -12.0]) < 0.1)
+    # the stamps matter: the same samples on a nominal grid are far off (this input tests something)
+    nominal = [(k * 0.005, qd, tq) for k, (_, qd, tq) in enumerate(_held_torque_run(stamps, tau, tau_ext, inertia))]
+    assert np.max(np.abs(_observe(nominal, inertia)[:k_push])) > 3.0
+
+
+def test_gap_or_time_going_back_restarts_the_observer():
+    obs = MomentumObserver(1, K, max_gap_s=0.0225)
+    H, C, g = np.eye(1), np.zeros((1, 1)), np.zeros(1)
+    obs.update(0.000, H, C, g, np.zeros(1), np.zeros(1))
+    r = obs.update(0.005, H, C, g, np.array([1.0]), np.zeros(1))  # momentum from nowhere: 1/dt·... → contact-like
+    assert abs(r[0]) > 1.0 and obs.resets == 0
+    assert obs.update(0.030, H, C, g, np.array([5.0]), np.zeros(1))[0] == 0.0  # 25 ms gap: restart
+    assert obs.resets == 1
+    assert obs.update(0.020, H, C, g, np.array([5.0]), np.zeros(1))[0] == 0.0  # backwards: restart
+    assert obs.resets == 2
+    assert obs.update(0.025, H, C, g, np.array([5.0]), np.zeros(1))[0] == 0.0  # same momentum, no torque
+
+
+# ---------------------------------------------------------------- debounce
+
+
+def _debounce_reference(seq: list[float], on: float, off: float, n: int) -> list[bool]:
+    """The definition: contact is raised at the n-th consecutive sample above ``on``, and stays until
+    a sample below ``off``."""
+    out, contact, run = [], False, 0
+    for x in seq:
+        run = run + 1 if x > on else 0
+        if run >= n:
+            contact = True
+        elif x < off:
+            contact = False
+        out.append(contact)
+    return out
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_contact_debounce_by_its_definition(n):
+    rng = np.random.default_rng(n)
+    d = ContactDetector(on=8.0, off=4.0, ticks_on=n)
+    seq = list(rng.choice([1.0, 3.0, 6.0, 9.0, 20.0], 3000, p=[0.3, 0.1, 0.2, 0.3, 0.1]))
+    got = [d.update(x) for x in seq]
+    assert got == _debounce_reference(seq, 8.0, 4.0, n)
+    assert any(got) and not all(got)
+    # n − 1 samples above never raise it, however high; the n-th does (delay = n samples)
+    d = ContactDetector(on=8.0, off=4.0, ticks_on=n)
+    for _ in range(n - 1):
+        assert not d.update(100.0)
+    assert d.update(100.0)
+
+
+# ---------------------------------------------------------------- every state observed by the core
+
+
+@pytest.fixture
+def make_core(talos):  # noqa: ANN001
+    unit = UnitParams.load(default_params_path("talos"))
+
+    def make() -> ServoCore:
+        return ServoCore(talos.dynamics, unit, talos.limits(unit), CoreConfig(adaptive_lead=False, lead_s=0.0))
+    return make
+
+
+def _states(talos, n_states: int):  # noqa: ANN001
+    """Robot states with torque steps (the servo's held commands) while the arm moves."""
+    rng = np.random.default_rng(0)
+    q0 = talos.q_reference
+    g = talos.dynamics.gravity(q0)
+    out = []
+    for k in range(n_states):
+        qd = 0.2 * np.sin(0.05 * k + np.arange(len(q0)))
+        tau = g + rng.uniform(-10, 10, len(q0))
+        out.append((q0 + 0.001 * k * qd, qd, tau, (k + 1) * 5_000_000))
+    return out
+
+
+def _feed(core: ServoCore, talos, states, batch: int) -> list[float]:  # noqa: ANN001
+    """Deliver the states ``batch`` at a time between ticks; returns the residual after each tick."""
+    names = list(talos.names)
+    res = []
+    for i in range(0, len(states), batch):
+        for q, qd, tau, stamp in states[i:i + batch]:
+            core.on_state(names, q.tolist(), qd.tolist(), tau.tolist(), stamp_ns=stamp, recv_ns=stamp + 1)
+        core.tick(states[min(i + batch, len(states)) - 1][3] + 2)
+        res.append(core.observer.r.copy())
+    return res
+
+
+def test_states_between_ticks_are_all_observed_however_they_are_batched(make_core, talos):
+    """A loaded servo misses ticks while the robot keeps publishing: the residual must be the one of
+    every state, not of the newest per tick."""
+    states = _states(talos, 60)
+    one = _feed(make_core(), talos, states, 1)
+    four = _feed(make_core(), talos, states, 4)
+    np.testing.assert_allclose(four[-1], one[-1], atol=1e-9)
+    assert np.max(np.abs(one[-1])) > 0.1  # the states do excite the residual
+
+
+def test_backlog_overflow_is_counted_and_restarts_the_observer(make_core, talos):
+    core = make_core()
+    states = _states(talos, STATE_BACKLOG + 10)
+    _feed(core, talos, states[:2], 1)
+    assert core.observer.resets == 0
+    _feed(core, talos, states[2:], len(states) - 2)
+    c = core.counters()
+    assert c["observer_states_dropped"] == len(states) - 2 - STATE_BACKLOG
+    assert c["observer_resets"] >= 1
