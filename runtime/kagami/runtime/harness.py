@@ -98,12 +98,15 @@ class TestBus:
 
     __test__ = False  # not a pytest test class
 
-    def __init__(self, robot: str = "talos") -> None:
-        self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+    def __init__(self, robot: str = "talos", *, router: str | None = None) -> None:
+        """``router``: join a running stack as a Zenoh client of that router endpoint
+        (``tcp/HOST:PORT``) instead of listening on a port of the test's own."""
+        self.port = 0 if router else free_port()
+        self.endpoint = router or f"tcp/127.0.0.1:{self.port}"
         self.robot = robot
-        common = CommonConfig(robot=robot, service_id=f"test-{uuid.uuid4().hex[:6]}",
-                              zenoh=ZenohConfig(mode="peer", listen=(self.endpoint,), connect=(), lease_ms=2000))
+        zcfg = (ZenohConfig(mode="client", listen=(), connect=(router,), lease_ms=2000) if router else
+                ZenohConfig(mode="peer", listen=(self.endpoint,), connect=(), lease_ms=2000))
+        common = CommonConfig(robot=robot, service_id=f"test-{uuid.uuid4().hex[:6]}", zenoh=zcfg)
         self.node = Node("test", common)
         self.alive: dict[str, bool] = {}
         self._alive_cond = threading.Condition()

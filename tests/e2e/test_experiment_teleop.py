@@ -1,0 +1,148 @@
+"""Experiment 1 of the paper (Sec. IX, Fig. 6), multimodal teleoperation, end to end on real
+processes: a BVH clip drives the body, a face video drives the head, typed commands refine the
+motion. Every check is a measured quantity: hand positions by forward kinematics of the sim's
+measured joint state, gripper joint positions, the head joint against the operator's pan, the
+servo's mode.
+
+``test_teleop_local``: perception, speech, sync, retarget, servo and sim as local processes on a
+TestBus. ``test_teleop_compose`` (tests/e2e/compose.py): the same experiment against the docker
+compose stack, as a Zenoh client of its router; skips, saying why, without a Docker engine.
+Both need the shared motion capture and face data (skip when absent).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from kagami.protocol import HandCommandSpec, NudgeSpec
+from kagami.runtime.harness import shared_data
+
+from .teleop import (CLIP, FACE, FROZEN_NAME, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
+                     joint, perception_args, write_face_video, write_frozen_clip)
+
+pytestmark = [pytest.mark.slow]
+
+SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
+"""A loaded 2-core machine stalls processes for more than the 100 ms defaults now and then (which
+would halt the servo: safe, but not this experiment)."""
+NUDGE_TOL_M = 0.01
+"""Bound on |Δp_measured − (0.05, 0, 0)|: the settled hands are averaged over 1 s and still within
+3 mm, the IK converges on the target, the servo tracks it to about a millimetre."""
+LEFT_TOL_M = 0.005
+GRIPPER_CLOSED = -0.8
+"""Talos gripper joint: open 0, closed −1 rad (profile); the unit reaches −1 against no object."""
+
+
+@pytest.fixture(scope="module")
+def kin() -> Kinematics:
+    return Kinematics("talos")
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    """The shared clip, the frozen clip and the face video (in a folder others may read)."""
+    clip = shared_data(*CLIP)
+    photo = shared_data(*FACE)
+    pytest.importorskip("cv2")
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    write_frozen_clip(clip, clips / FROZEN_NAME)
+    write_face_video(photo, clips / VIDEO_NAME)
+    for p in (tmp_path, clips, *clips.iterdir()):
+        p.chmod(0o755 if p.is_dir() else 0o644)  # the compose containers run as another user
+    return {"clip": clip, "clips": clips}
+
+
+def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
+    """The experiment; returns what was measured (printed by the tests)."""
+    prof = kin.robot.profile
+    out: dict[str, float] = {}
+    op.status.wait_for(lambda m: m.mode == "tracking", timeout=90)
+    op.states.wait_count(50, timeout=30)
+
+    # 1. The clip drives the body: the right hand of the joint reference follows the wave (the arm
+    # rises from hanging to above the shoulder and back every 5 s); the robot's own hand follows
+    # as long as the servo tracks.
+    t0 = time.monotonic_ns()
+    time.sleep(6.0)
+    refs = [m for m in list(op.refs.messages) if m.header.stamp_ns >= t0][::4]
+    z_ref = np.array([kin.hands(m.names, m.q)["right"][2] for m in refs])
+    z = np.array([kin.hands(m.names, m.q)["right"][2] for m in list(op.states.messages)
+                  if m.header.stamp_ns >= t0][::4])
+    out.update(clip_right_hand_ref_z_range_m=float(np.ptp(z_ref)), clip_right_hand_z_range_m=float(np.ptp(z)))
+    assert np.ptp(z_ref) > 0.2, f"the right hand did not follow the clip's wave: z range {np.ptp(z_ref):.3f} m"
+
+    # 2. One frame of the clip held still. The clip's fastest motions can make the servo's
+    # contact observer see a contact that is not there (floating: safe, not tracking); the
+    # operator then says "resume", as on the real robot. The robot settles on the still pose.
+    t_frozen = time.monotonic_ns()
+    op.freeze_body()
+    time.sleep(1.0)
+    out["false_contacts"] = float(sum(1 for a, b in zip(op.status.messages, op.status.messages[1:])
+                                      if b.mode == "floating" and a.mode != "floating"))
+    out["resumes"] = float(op.resume_tracking())
+    t_tracking = time.monotonic_ns()
+    before = op.settle(timeout=40)
+    out["settle_s"] = before.waited_s
+
+    # 3. "move right hand forward 5 cm": +5 cm along the robot base frame's x, the rest holds.
+    cmd = op.say("move right hand forward 5 cm")
+    assert isinstance(cmd.command, NudgeSpec), cmd
+    assert cmd.command.descriptor == "right_wrist"
+    np.testing.assert_allclose(cmd.command.displacement, [0.05, 0.0, 0.0], atol=1e-9)
+    time.sleep(0.5)  # the offset ramps in over 0.3 s
+    after = op.settle(timeout=40)
+    moved = after.state["right"] - before.state["right"]
+    left = after.state["left"] - before.state["left"]
+    ref_moved = after.reference["right"] - before.reference["right"]
+    out.update(nudge_dx_mm=moved[0] * 1e3, nudge_dy_mm=moved[1] * 1e3, nudge_dz_mm=moved[2] * 1e3,
+               nudge_ref_dx_mm=ref_moved[0] * 1e3, left_hand_moved_mm=float(np.linalg.norm(left)) * 1e3)
+    err = float(np.linalg.norm(moved - [0.05, 0.0, 0.0]))
+    assert err < NUDGE_TOL_M, f"right hand moved {np.round(moved * 1e3, 1)} mm, want (50, 0, 0) ± 10 mm"
+    assert float(np.linalg.norm(ref_moved - [0.05, 0.0, 0.0])) < NUDGE_TOL_M, ref_moved
+    assert np.linalg.norm(left) < LEFT_TOL_M, f"left hand moved {np.round(left * 1e3, 1)} mm (should hold)"
+
+    # 4. "close right hand": the right gripper closes, the left stays open, the arms hold.
+    right_g, left_g = prof.hands["right"].joints[0], prof.hands["left"].joints[0]
+    g_left_before = joint(op.states.messages[-1], left_g)
+    cmd = op.say("close right hand")
+    assert cmd.command == HandCommandSpec(side="right", action="close"), cmd
+    closed = op.states.wait_for(lambda m: joint(m, right_g) < GRIPPER_CLOSED, timeout=15)
+    time.sleep(1.0)
+    last = op.states.messages[-1]
+    out.update(right_gripper_rad=joint(last, right_g), left_gripper_rad=joint(last, left_g),
+               close_s=(closed.header.stamp_ns - cmd.header.stamp_ns) * 1e-9)
+    assert joint(last, right_g) < GRIPPER_CLOSED
+    assert abs(joint(last, left_g) - g_left_before) < 0.05, "the left gripper moved"
+    hands = kin.hands(last.names, last.q)
+    assert np.linalg.norm(hands["right"] - after.state["right"]) < 0.005, "closing the hand moved the arm"
+
+    # 5. The head followed the face video all along (pan only: the face swings sideways).
+    follow = head_following(op, t_frozen, prof.head_joints.pan, prof.head_joints.pan_sign)
+    out.update({f"head_{k}": v for k, v in follow.items()})
+    assert follow["pan_range_rad"] > 0.4, f"the face video barely moved the operator's pan: {follow}"
+    assert follow["joint_range_rad"] > 0.4 and follow["err_rad"] < 0.06, f"the head did not follow: {follow}"
+    tilt = np.array([joint(m, prof.head_joints.tilt) for m in op.states.messages[-200:]])
+    assert np.abs(tilt).max() < 0.1, f"head tilted {np.abs(tilt).max():.3f} rad for a sideways swing"
+
+    # 6. From the resume on, nothing made the servo leave tracking (no contact, no halt).
+    modes = {m.mode for m in list(op.status.messages) if m.header.stamp_ns >= t_tracking}
+    assert modes == {"tracking"}, f"servo modes during the experiment: {modes}"
+    return out
+
+
+def test_teleop_local(bus, start_service, inputs, kin):
+    clips = inputs["clips"]
+    procs = [start_service("sim", wait=False), start_service("servo", *SERVO, wait=False),
+             start_service("retarget", wait=False), start_service("sync", wait=False),
+             start_service("speech", wait=False),
+             start_service("perception", *perception_args(str(inputs["clip"]), str(clips),
+                                                          str(clips / VIDEO_NAME)), wait=False)]
+    op = Teleop(bus, kin)
+    for p in procs:
+        p.wait_alive(90)
+    measured = run_experiment(op, kin)
+    print("\nEXPERIMENT1 local", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
