@@ -157,3 +157,39 @@ def test_backlog_overflow_is_counted_and_restarts_the_observer(make_core, talos)
     c = core.counters()
     assert c["observer_states_dropped"] == len(states) - 2 - STATE_BACKLOG
     assert c["observer_resets"] >= 1
+
+
+# ---------------------------------------------------------------- reference acceleration spikes
+
+
+def _tracking_tau(talos, qdd_last: np.ndarray, acc_max: float) -> tuple[np.ndarray, ServoCore]:  # noqa: ANN001
+    """Torque of a tracking core at rest on the reference, whose last reference carries ``qdd_last``."""
+    unit = UnitParams.load(default_params_path("talos"))
+    core = ServoCore(talos.dynamics, unit, talos.limits(unit),
+                     CoreConfig(adaptive_lead=False, lead_s=0.0, blend_s=0.001, ref_acc_max=acc_max))
+    names, q0, z = list(talos.names), talos.q_reference, [0.0] * len(talos.names)
+    res = None
+    for k in range(1, 12):
+        p = k * 5_000_000
+        core.on_state(names, q0.tolist(), z, z, stamp_ns=p + 1, recv_ns=p + 2)
+        qdd = qdd_last if k >= 9 else np.zeros(len(q0))  # FIFO depth 2: popped two ticks later
+        core.on_reference(names, q0.tolist(), z, qdd.tolist(), source="r", seq=k, stamp_ns=p, recv_ns=p)
+        res = core.tick(p + 3)
+    assert core.mode.mode == "tracking"
+    return res.tau, core
+
+
+def test_reference_acceleration_spike_is_bounded_in_the_torque(talos):
+    """A one-tick q̈_r spike (retargeting's second difference under load) moves the torque by at most
+    Ĥ·acc_max, not Ĥ·spike; 0 disables the bound."""
+    j = list(talos.names).index("arm_right_2_joint")
+    spike = np.zeros(len(talos.names))
+    spike[j] = 500.0
+    base, _ = _tracking_tau(talos, np.zeros(len(spike)), 5.0)
+    bounded, core = _tracking_tau(talos, spike, 5.0)
+    unbounded, _ = _tracking_tau(talos, spike, 0.0)
+    H = talos.dynamics.terms(talos.q_reference, np.zeros(len(spike))).H
+    np.testing.assert_allclose(bounded - base, H[:, j] * 5.0, atol=1e-6)
+    # unbounded, the spike's torque runs into the joint's saturation (22 N·m on the shoulder)
+    assert np.max(np.abs(unbounded - base)) > 2.0 * np.max(np.abs(bounded - base))
+    assert core.counters()["ref_acc_bounded"] >= 1

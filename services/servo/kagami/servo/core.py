@@ -32,7 +32,7 @@ from .control import Gains, computed_torque, gravity_compensation, resolved_acce
 from .dynamics import Dynamics
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
-from .safety import Limits, all_finite, clamp_reference, saturate_torque
+from .safety import Limits, all_finite, bound_acceleration, clamp_reference, saturate_torque
 from .timing import TickGrid
 from .transformer import Strategy, UnitParams, transform
 
@@ -51,7 +51,7 @@ class CoreConfig:
     rate_hz: float = 200.0
     kp: float = 100.0
     ref_timeout_s: float = 0.1
-    state_timeout_s: float = 0.1
+    state_timeout_s: float = 0.25
     blend_s: float = 1.0
     fifo_depth: int = 2
     fifo_capacity: int = 8
@@ -68,6 +68,7 @@ class CoreConfig:
     auto_start: bool = True
     friction_model: bool = True
     floating_damping: float = 3.0
+    ref_acc_max: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -151,7 +152,8 @@ class ServoCore:
         self.coulomb = dyn.model.friction[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
-                      "position_holds": 0, "observer_states_dropped": 0}
+                      "position_holds": 0, "observer_states_dropped": 0,
+                      "ref_acc_bounded": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -280,8 +282,9 @@ class ServoCore:
         if mode == "tracking":
             assert ref is not None
             q_r, qd_r, clamped = clamp_reference(self.limits, ref.q, ref.qd)
-            qdd_r = ref.third
+            qdd_r, bounded = bound_acceleration(ref.third, self.cfg.ref_acc_max)
             self.stats["ref_clamped"] += int(clamped > 0)
+            self.stats["ref_acc_bounded"] += int(bounded > 0)
             if self._blend is not None:
                 if self._blend.done(now_ns):
                     self._blend = None

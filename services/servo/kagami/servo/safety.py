@@ -56,3 +56,20 @@ def saturate_torque(limits: Limits, tau: np.ndarray) -> tuple[np.ndarray, int]:
     """Clamp the desired torque to ±tau_max; returns (tau, saturated joint count)."""
     out = np.clip(tau, -limits.tau_max, limits.tau_max)
     return out, int(np.count_nonzero(out != tau))
+
+
+def bound_acceleration(qdd: np.ndarray, acc_max: float) -> tuple[np.ndarray, int]:
+    """Bound the reference acceleration feed-forward q̈_r of Eq. 21 to ±acc_max (rad/s²); returns
+    (q̈_r, bounded joint count).
+
+    Retargeting derives q̈_r as a second difference of its 200 Hz IK output; a frame superseded
+    under load, or a closed-loop IK catch-up step, makes it jump by hundreds of rad/s² for one tick
+    (measured up to 4900 rad/s², while the operator's motion over 20 ms windows stays below
+    ~40 rad/s² p99). Fed to Eq. 20 such a spike is a torque step of Ĥ q̈_r (28 N·m on the shoulder),
+    which the robot delivers and the observer's sampling turns into residual; the PD part of Eq. 21
+    tracks the bounded remainder.
+    """
+    if not acc_max > 0:
+        return qdd, 0
+    out = np.clip(qdd, -acc_max, acc_max)
+    return out, int(np.count_nonzero(out != qdd))

@@ -34,7 +34,8 @@ class ServoConfig:
     rate_hz: float = opt(200.0, "servo loop rate, Hz (robot/command is published once per tick)")
     kp: float = opt(100.0, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
     ref_timeout_s: float = opt(0.1, "a reference older than this halts the servo (smooth hold)")
-    state_timeout_s: float = opt(0.1, "a robot state older than this makes the servo hold position")
+    state_timeout_s: float = opt(0.25, "a robot state older than this makes the servo hold position and halt "
+                                        "(0.25: above the sim's state gaps on a loaded machine, p99.9 ≈ 130 ms)")
     blend_s: float = opt(1.0, "duration of the smooth blend from the current posture on resume, s")
     fifo_depth: int = opt(2, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency)")
     fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
@@ -59,6 +60,8 @@ class ServoConfig:
     floating_damping: float = opt(3.0, "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
                                        "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
                                        "gravity compensation")
+    ref_acc_max: float = opt(30.0, "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
+                                    "second differences spike under load); 0 = unbounded")
     torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
     phase_lock_s: float = opt(3.0, "at start, wait up to this long for the robot state and start the loop just "
                                    "after it (same-host robot or sim); 0 = start at once")
