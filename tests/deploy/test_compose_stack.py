@@ -10,14 +10,10 @@ one that exits with code 3 ("not implemented yet") is not waited for.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 import sys
 import threading
 import time
 import urllib.request
-import uuid
 from collections.abc import Iterator
 
 import pytest
@@ -25,13 +21,13 @@ import zenoh
 
 from kagami.protocol import alive_prefix
 from kagami.runtime.config import ZenohConfig
-from kagami.runtime.harness import free_port
+from kagami.runtime.dockerstack import TEST_IMAGE, Stack, base_image, compose_command, require_engine
+from kagami.runtime.dockerstack import run as _run
 from kagami.runtime.session import open_session
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(3000)]
 
-LOCAL_BASE = "kagami-base:bookworm"
-IMAGE = "kagami:test"
+IMAGE = TEST_IMAGE
 NOT_IMPLEMENTED = 3
 
 # Run inside the image: exit code of each service started as a client of a router that is not
@@ -49,103 +45,21 @@ print(json.dumps(codes))
 """
 
 
-def _run(cmd: list[str], timeout: float, env: dict[str, str] | None = None, check: bool = True,
-         cwd: str | None = None) -> subprocess.CompletedProcess[str]:
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)
-    if check and out.returncode != 0:
-        raise AssertionError(f"{' '.join(cmd)} exited {out.returncode}:\n{out.stdout[-4000:]}\n{out.stderr[-4000:]}")
-    return out
-
-
-def _engine() -> None:
-    """Skip, saying why, unless a Docker engine answers."""
-    if shutil.which("docker") is None:
-        pytest.skip("no Docker engine: the docker command is not installed")
-    try:
-        info = subprocess.run(["docker", "info"], capture_output=True, text=True, timeout=60)
-    except subprocess.TimeoutExpired:
-        pytest.skip("no Docker engine: `docker info` did not answer within 60 s")
-    if info.returncode != 0:
-        pytest.skip(f"no Docker engine: `docker info` failed: {info.stderr.strip()[-300:]}")
-
-
-def _compose_command() -> list[str]:
-    if subprocess.run(["docker", "compose", "version"], capture_output=True, timeout=60).returncode == 0:
-        return ["docker", "compose"]
-    if shutil.which("docker-compose"):
-        return ["docker-compose"]
-    pytest.skip("a Docker engine is here but neither `docker compose` nor `docker-compose` is installed")
-
-
-def _image_exists(name: str) -> bool:
-    return subprocess.run(["docker", "image", "inspect", name], capture_output=True, timeout=60).returncode == 0
-
-
-def _base_image(repo) -> str:  # noqa: ANN001 - a Path
-    """KAGAMI_BASE_IMAGE when set; else the local debootstrapped base, built when missing."""
-    base = os.environ.get("KAGAMI_BASE_IMAGE", "")
-    if base and not base.startswith("kagami-base:"):
-        return base
-    base = base or LOCAL_BASE
-    if not _image_exists(base):
-        _run(["bash", str(repo / "deploy" / "base" / "build-base.sh")], timeout=1500,
-             env={**os.environ, "KAGAMI_BASE_IMAGE": base})
-    return base
-
-
-class Stack:
-    """One compose project of this test; ``down()`` removes its containers and network."""
-
-    def __init__(self, compose: list[str], repo, base: str) -> None:  # noqa: ANN001
-        self.project = f"kagamitest{uuid.uuid4().hex[:8]}"
-        self.router_port = free_port()
-        self.console_port = free_port()
-        self.compose = [*compose, "-f", str(repo / "docker-compose.yml"), "-p", self.project]
-        self.cwd = str(repo)
-        self.env = {**os.environ, "KAGAMI_BASE_IMAGE": base, "KAGAMI_IMAGE": IMAGE, "KAGAMI_BIND": "127.0.0.1",
-                    "KAGAMI_ROUTER_HOST_PORT": str(self.router_port),
-                    "KAGAMI_CONSOLE_HOST_PORT": str(self.console_port), "KAGAMI_ROBOT": "talos"}
-
-    def run(self, *args: str, timeout: float = 600, check: bool = True) -> subprocess.CompletedProcess[str]:
-        return _run([*self.compose, *args], timeout, env=self.env, check=check, cwd=self.cwd)
-
-    def containers(self) -> dict[str, dict]:
-        """docker inspect of this project's containers, by compose service name."""
-        ids = _run(["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={self.project}"], 60)
-        ids_list = ids.stdout.split()
-        if not ids_list:
-            return {}
-        data = json.loads(_run(["docker", "inspect", *ids_list], 60).stdout)
-        return {c["Config"]["Labels"]["com.docker.compose.service"]: c for c in data}
-
-    def diagnostics(self) -> str:
-        ps = self.run("ps", check=False, timeout=120)
-        logs = self.run("logs", "--no-color", "--tail", "30", check=False, timeout=120)
-        return f"compose ps:\n{ps.stdout}\ncompose logs:\n{logs.stdout[-12000:]}"
-
-    def down(self) -> None:
-        self.run("down", "--volumes", "--remove-orphans", "--timeout", "15", check=False, timeout=600)
-        left = self.containers()
-        for c in left.values():  # a container compose could not stop
-            subprocess.run(["docker", "rm", "-f", c["Id"]], capture_output=True, timeout=120)
-        subprocess.run(["docker", "network", "rm", f"{self.project}_default"], capture_output=True, timeout=120)
-
-
 @pytest.fixture
 def stack(deploy) -> Iterator[Stack]:
-    _engine()
-    compose = _compose_command()
+    require_engine()
+    compose = compose_command()
     t0 = time.monotonic()
-    base = _base_image(deploy.REPO)
-    s = Stack(compose, deploy.REPO, base)
-    s.timings = {"base_s": time.monotonic() - t0}  # type: ignore[attr-defined]
+    base = base_image(deploy.REPO)
+    s = Stack(compose, deploy.REPO, base, image=IMAGE)
+    s.timings = {"base_s": time.monotonic() - t0}
     try:
         yield s
     finally:
         t = time.monotonic()
         s.down()
-        s.timings["down_s"] = time.monotonic() - t  # type: ignore[attr-defined]
-        print("deploy stack timings:", {k: round(v, 1) for k, v in s.timings.items()})  # type: ignore[attr-defined]
+        s.timings["down_s"] = time.monotonic() - t
+        print("deploy stack timings:", {k: round(v, 1) for k, v in s.timings.items()})
 
 
 def _implemented(image: str, modules: dict[str, str]) -> dict[str, int]:
@@ -156,7 +70,7 @@ def _implemented(image: str, modules: dict[str, str]) -> dict[str, int]:
 
 
 def test_stack_comes_up_and_every_service_is_alive_through_the_router(stack: Stack, compose_spec, deploy) -> None:
-    timings = stack.timings  # type: ignore[attr-defined]
+    timings = stack.timings
     services = {name: deploy.service_module(s) for name, s in compose_spec["services"].items() if name != "router"}
 
     t = time.monotonic()

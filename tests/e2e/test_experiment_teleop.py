@@ -5,20 +5,27 @@ measured joint state, gripper joint positions, the head joint against the operat
 servo's mode.
 
 ``test_teleop_local``: perception, speech, sync, retarget, servo and sim as local processes on a
-TestBus. ``test_teleop_compose`` (tests/e2e/compose.py): the same experiment against the docker
-compose stack, as a Zenoh client of its router; skips, saying why, without a Docker engine.
+TestBus. ``test_teleop_compose``: the same experiment against the docker compose stack (router, every
+service, console; the clip, the frozen clip and the video mounted into the perception container
+by a compose override), as a Zenoh client of its router from this host; skips, saying why,
+without a Docker engine.
 Both need the shared motion capture and face data (skip when absent).
 """
 
 from __future__ import annotations
 
+import json
+import shutil
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from kagami.protocol import HandCommandSpec, NudgeSpec
-from kagami.runtime.harness import shared_data
+from kagami.runtime.dockerstack import Stack, base_image, compose_command, require_engine
+from kagami.runtime.harness import REPO_ROOT, TestBus, shared_data
 
 from .teleop import (CLIP, FACE, FROZEN_NAME, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
                      joint, perception_args, write_face_video, write_frozen_clip)
@@ -42,18 +49,22 @@ def kin() -> Kinematics:
 
 
 @pytest.fixture
-def inputs(tmp_path):
-    """The shared clip, the frozen clip and the face video (in a folder others may read)."""
+def inputs():
+    """The shared clip, and the frozen clip and face video in a folder others may read (the
+    compose containers run as another user and mount it)."""
     clip = shared_data(*CLIP)
     photo = shared_data(*FACE)
     pytest.importorskip("cv2")
-    clips = tmp_path / "clips"
-    clips.mkdir()
-    write_frozen_clip(clip, clips / FROZEN_NAME)
-    write_face_video(photo, clips / VIDEO_NAME)
-    for p in (tmp_path, clips, *clips.iterdir()):
-        p.chmod(0o755 if p.is_dir() else 0o644)  # the compose containers run as another user
-    return {"clip": clip, "clips": clips}
+    clips = Path(tempfile.mkdtemp(prefix="kagami-e1-"))
+    try:
+        write_frozen_clip(clip, clips / FROZEN_NAME)
+        write_face_video(photo, clips / VIDEO_NAME)
+        clips.chmod(0o755)
+        for p in clips.iterdir():
+            p.chmod(0o644)
+        yield {"clip": clip, "clips": clips}
+    finally:
+        shutil.rmtree(clips, ignore_errors=True)
 
 
 def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
@@ -146,3 +157,60 @@ def test_teleop_local(bus, start_service, inputs, kin):
         p.wait_alive(90)
     measured = run_experiment(op, kin)
     print("\nEXPERIMENT1 local", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+
+
+SERVICES = ("perception", "speech", "sync", "retarget", "servo", "sim", "console")
+MOCAP_IN_CONTAINER = "/data/mocap"
+CLIPS_IN_CONTAINER = "/data/clips"
+
+
+def compose_override(path: Path, mocap: Path, clips: Path) -> Path:
+    """A compose file over docker-compose.yml: perception plays the clip and the face video (both
+    mounted read-only), the servo gets the loaded-machine timeouts of the local test."""
+    clip_rel = "/".join(CLIP[1:])
+    env = dict(zip(["KAGAMI_PERCEPTION_BODY", "KAGAMI_PERCEPTION_FPS", "KAGAMI_PERCEPTION_CLIP_DIR",
+                    "KAGAMI_PERCEPTION_HEAD", "KAGAMI_PERCEPTION_FOCAL_PX"],
+                   perception_args(f"{MOCAP_IN_CONTAINER}/{clip_rel}", CLIPS_IN_CONTAINER,
+                                   f"{CLIPS_IN_CONTAINER}/{VIDEO_NAME}")[1::2]))
+    spec = {"services": {
+        "perception": {"environment": env,
+                       "volumes": [f"{mocap}:{MOCAP_IN_CONTAINER}:ro", f"{clips}:{CLIPS_IN_CONTAINER}:ro"]},
+        "servo": {"environment": {"KAGAMI_SERVO_STATE_TIMEOUT_S": SERVO[1], "KAGAMI_SERVO_REF_TIMEOUT_S": SERVO[3]}},
+    }}
+    path.write_text(json.dumps(spec, indent=2))  # JSON is YAML
+    return path
+
+
+@pytest.mark.timeout(3000)
+def test_teleop_compose(inputs, kin):
+    require_engine()
+    compose = compose_command()
+    base = base_image(REPO_ROOT)
+    mocap = shared_data(CLIP[0])
+    override = compose_override(inputs["clips"] / "compose.experiment1.json", mocap, inputs["clips"])
+    stack = Stack(compose, REPO_ROOT, base, files=[override])
+    try:
+        t = time.monotonic()
+        stack.run("build", "router", timeout=2400)  # the image the stack test built: cached layers
+        stack.timings["build_s"] = time.monotonic() - t
+        t = time.monotonic()
+        stack.run("up", "-d", timeout=900)
+        stack.wait_router()
+        bus = TestBus(router=stack.router)
+        try:
+            op = Teleop(bus, kin)
+            for service in SERVICES:
+                try:
+                    bus.wait_alive(service, timeout=max(5.0, 600 - (time.monotonic() - t)))
+                except TimeoutError:
+                    raise AssertionError(f"{service} not alive through the router\n{stack.diagnostics()}") from None
+            stack.timings["alive_s"] = time.monotonic() - t
+            measured = run_experiment(op, kin)
+        finally:
+            bus.close()
+        print("\nEXPERIMENT1 compose", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+    finally:
+        t = time.monotonic()
+        stack.down()
+        stack.timings["down_s"] = time.monotonic() - t
+        print("experiment-1 stack timings:", {k: round(v, 1) for k, v in stack.timings.items()})
