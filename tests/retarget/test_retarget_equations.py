@@ -171,7 +171,7 @@ def test_distance_gradient_matches_paper_formula_and_coal_finite_differences(tal
 
 
 def test_distance_change_bounds_hold(talos):
-    """Both broad-phase bounds really bound how much any pair's exact distance changes."""
+    """The broad-phase motion bound really bounds how much any pair's exact distance changes."""
     ik = talos.indices(talos.profile.ik_joints)
     sc = SelfCollision(talos, ik)
     from kagami.retarget.collision import all_distances
@@ -183,9 +183,5 @@ def test_distance_change_bounds_hold(talos):
         q0 = np.clip(q0, talos.lower, talos.upper)
         q1 = np.clip(q0 + rng.normal(0, 0.05, model.nq), talos.lower, talos.upper)
         d0, d1 = all_distances(talos, q0), all_distances(talos, q1)
-        a, b = model.createData(), model.createData()
-        pin.forwardKinematics(model, a, q0)
-        pin.forwardKinematics(model, b, q1)
         change = np.abs(d1 - d0)
         assert np.all(change <= sc.motion_bound(q1 - q0) + 1e-6)
-        assert np.all(change <= sc.displacement_bound(a, b) + 1e-6)

@@ -28,6 +28,7 @@ Safety beyond the paper, in this order, each counted when it acts:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -99,7 +100,6 @@ class CCLIK:
         self.lo_clamp = robot.lower + margin
         self.hi_clamp = robot.upper - margin
         self.vmax_ik = np.array([self.profile.velocity_limits[j] for j in self.profile.ik_joints])
-        self._zero_ik = np.zeros(len(self.ik))
         self.collision = SelfCollision(robot, self.ik)
         self.tasks = [jac.TaskRows(d.name, robot.frame_id(d.frame), d.position, d.orientation, d.weight)
                       for d in self.profile.descriptors]
@@ -107,6 +107,7 @@ class CCLIK:
         self.upstream = {a: {b: bool(np.all(self.chain[a] >= self.chain[b])) for b in self.chain} for a in self.chain}
         """upstream[a][b]: every joint moving b also moves a (b sits on a's chain, e.g. elbow of a hand)."""
         self.counters = Counters()
+        self._row_w_cache: dict[tuple[str, ...], np.ndarray | None] = {}
         self.reset()
 
     # ------------------------------------------------------------ setup helpers
@@ -122,7 +123,9 @@ class CCLIK:
         self.q = np.clip(q, self.lo_clamp, self.hi_clamp)
         self.qd = np.zeros(self.model.nv)
         self.prev_grad_h = wt.joint_limit_gradient(self.q[self.ik], self.lo_ik, self.hi_ik)
-        self.prev_grad_f: dict[int, np.ndarray] = {}
+        self.prev_grad_f = np.zeros((self.collision.n_pairs, len(self.ik)))
+        """∇f of each pair at the previous step (Eq. 11's switch), zero where the pair was not near."""
+        self.prev_near = np.zeros(0, dtype=int)
         self.lower_bound = np.full(self.collision.n_pairs, -np.inf)
         self.exact_at_q: NearPairs = EMPTY
         self.selected: str | None = None
@@ -142,12 +145,46 @@ class CCLIK:
         g = self.gains
         dd = self.collision.gradients(self.data, near)
         grad_f = wt.collision_potential_derivative(near.distance, g.rho, g.alpha, g.beta)[:, None] * dd
-        zero = self._zero_ik
-        prev_map = self.prev_grad_f
-        keys = near.pairs.tolist()
-        prev = np.array([prev_map.get(k, zero) for k in keys]).reshape(grad_f.shape)
-        self.prev_grad_f = dict(zip(keys, grad_f))
+        prev = self.prev_grad_f[near.pairs]  # zero for pairs that were not near at the previous step
+        self.prev_grad_f[self.prev_near] = 0.0
+        self.prev_grad_f[near.pairs] = grad_f
+        self.prev_near = near.pairs
         return wt.switched_weights(grad_f, prev), dd
+
+    # ------------------------------------------------------------ task rows
+    def _task_velocity(self, tasks: list[jac.TaskRows], targets: Mapping[str, Target],
+                       nudges: Mapping[str, np.ndarray], selected: str | None) -> tuple[np.ndarray, dict[str, float]]:
+        """Right-hand side v_d + K_p e of Eq. 5 stacked like J (Eqs. 1-4), and |e| per position task."""
+        g, data = self.gains, self.data
+        b = np.empty(sum(t.size for t in tasks))
+        errors: dict[str, float] = {}
+        row = 0
+        for t in tasks:
+            if t.orientation:
+                e_w = jac.orientation_error(self.reference_rotation[t.name], data.oMf[t.frame_id].rotation)
+                b[row:row + 3] = g.kp_orientation * e_w
+                row += 3
+            if t.position:
+                if selected is not None and t.name != selected:
+                    p_d, v_d = self.latched[t.name], None
+                else:
+                    tgt = targets[t.name]
+                    nudge = nudges.get(t.name)
+                    p_d = tgt.position if nudge is None else tgt.position + nudge
+                    v_d = tgt.velocity
+                e = p_d - data.oMf[t.frame_id].translation
+                errors[t.name] = math.sqrt(e @ e)
+                b[row:row + 3] = g.kp * e if v_d is None else v_d + g.kp * e
+                row += 3
+        return b, errors
+
+    def _row_weights(self, tasks: list[jac.TaskRows]) -> np.ndarray | None:
+        """Per-row task weights of the stacked task (None when all are 1), cached per task set."""
+        key = tuple(t.name for t in tasks)
+        if key not in self._row_w_cache:
+            w = np.concatenate([np.full(t.size, t.weight) for t in tasks]) if tasks else np.zeros(0)
+            self._row_w_cache[key] = w if np.any(w != 1.0) else None
+        return self._row_w_cache[key]
 
     # ------------------------------------------------------------ the step
     def step(self, targets: Mapping[str, Target], dt: float, *, nudges: Mapping[str, np.ndarray] | None = None,
@@ -176,24 +213,9 @@ class CCLIK:
         if selected is not None:  # zero priority for descriptors upstream of the selected one
             tasks = [t for t in tasks if t.name == selected or not self.upstream[selected][t.name]]
         J = jac.task_jacobian(model, data, tasks, self.ik)
-        rhs, errors = [], {}
-        for t in tasks:
-            if t.orientation:
-                e_w = jac.orientation_error(self.reference_rotation[t.name], jac.frame_rotation(data, t.frame_id))
-                rhs.append(g.kp_orientation * e_w)
-            if t.position:
-                if selected is not None and t.name != selected:
-                    p_d, v_d = self.latched[t.name], np.zeros(3)
-                else:
-                    tgt = targets[t.name]
-                    p_d = tgt.position + nudges.get(t.name, 0.0)
-                    v_d = tgt.velocity
-                e = p_d - data.oMf[t.frame_id].translation
-                errors[t.name] = float(np.linalg.norm(e))
-                rhs.append(v_d + g.kp * e)
-        b = np.concatenate(rhs) if rhs else np.zeros(0)
-        row_w = np.concatenate([np.full(t.size, t.weight) for t in tasks]) if tasks else np.zeros(0)
-        if np.any(row_w != 1.0):  # task weights (profile): scale rows of J and of the right-hand side
+        b, errors = self._task_velocity(tasks, targets, nudges, selected)
+        row_w = self._row_weights(tasks)
+        if row_w is not None:  # task weights (profile): scale rows of J and of the right-hand side
             J = J * row_w[:, None]
             b = b * row_w
 
@@ -263,26 +285,25 @@ class CCLIK:
         if len(known):
             need[known.pairs] = False
         fresh = np.flatnonzero(need)
-        new = self.collision.distances(self.data, fresh)
-        self.lower_bound[new.pairs] = new.distance
-        merged = _concat(known, new)
-        keep = np.flatnonzero(merged.distance < within)
-        return _take(merged, keep)
+        if not len(fresh):
+            return known
+        dist, new = self.collision.scan(self.data, fresh, within)
+        self.lower_bound[fresh] = dist
+        return _concat(known, new)
 
-    def _check(self, q: np.ndarray, floor: np.ndarray) -> tuple[NearPairs, NearPairs, np.ndarray]:
-        """Exact distances at q of every pair the motion bound cannot rule out; and the violators."""
-        margin = self.profile.collision.safety_margin
+    def _check(self, q: np.ndarray, floor: np.ndarray) -> tuple[NearPairs, NearPairs, np.ndarray, np.ndarray]:
+        """Exact distances at q of every pair the motion bound cannot rule out (details of those within
+        the activation distance); the violators of ``floor``; and the pairs' new lower bounds."""
         act = self.profile.collision.activation_distance
         pin.forwardKinematics(self.model, self.check_data, q)
-        change = np.minimum(self.collision.motion_bound(q - self.q),
-                            self.collision.displacement_bound(self.data, self.check_data))
-        lb = self.lower_bound - change
-        found = self.collision.distances(self.check_data, np.flatnonzero(lb < act))
+        lb = self.lower_bound - self.collision.motion_bound(q - self.q)
+        candidates = np.flatnonzero(lb < act)
+        dist, found = self.collision.scan(self.check_data, candidates, act)
+        lb[candidates] = dist
         bad = np.flatnonzero(found.distance < floor[found.pairs] - 1e-9)
-        return found, _take(found, bad), lb
+        return found, (_take(found, bad) if len(bad) else EMPTY), lb
 
     def _commit(self, found: NearPairs, lb: np.ndarray) -> None:
-        lb[found.pairs] = found.distance
         self.lower_bound = lb
         self.exact_at_q = found
 

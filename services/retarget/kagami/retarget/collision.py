@@ -1,9 +1,10 @@
 """Self-collision distances and their gradients (paper Eqs. 9-16), with coal on convex geometry.
 
 Broad phase (temporal): every pair keeps a lower bound of its distance; after an exact check it is
-the distance, and each step lowers it by a bound on how much the step can change it: the smaller of
+the distance, and each step lowers it by a bound on how much the step can change it:
 Σ|Δq_i|·R_i(g) over the joints moving exactly one of the two geometries (R_i(g) a posture-free
-reach of joint i) and the world displacement of the two bounding spheres between the postures. Only pairs whose bound is under the activation distance go to coal (GJK on convex hulls
+reach of joint i: one matrix-vector product for all pairs). Only pairs whose bound is under the
+activation distance go to coal (GJK on convex hulls
 or capsules, through Pinocchio's ``computeDistance``). For those,
 Eq. 10 gives the distance gradient from the nearest points and the point Jacobians:
 
@@ -99,6 +100,7 @@ class SelfCollision:
         for i in range(len(self.geom.collisionPairs)):
             req = self.gdata.distanceRequests[i]
             req.enable_signed_distance = True
+            req.gjk_variant = coal.GJKVariant.NesterovAcceleration  # ~2x fewer GJK iterations on these hulls
         self.columns = np.asarray(columns, dtype=int)
         objs = self.geom.geometryObjects
         spheres = [bounding_sphere(o) for o in objs]
@@ -144,50 +146,41 @@ class SelfCollision:
     def n_pairs(self) -> int:
         return len(self.pair_a)
 
-    def displacement_bound(self, data0: pin.Data, data1: pin.Data) -> np.ndarray:
-        """Per pair, a bound on how much its distance differs between two postures (both after FK):
-        D_a + D_b, D_g = |Δc_g| + r_g ||ΔR_g||_F, the largest displacement of any point of g's
-        bounding sphere (centre c_g, radius r_g) in the world frame."""
-        if self.n_pairs == 0:
-            return np.zeros(0)
-        h0 = np.array([m.homogeneous for m in data0.oMi])[self.joint_of]
-        h1 = np.array([m.homogeneous for m in data1.oMi])[self.joint_of]
-        dc = np.einsum("gij,gj->gi", h1[:, :3, :3] - h0[:, :3, :3], self.centres) + (h1[:, :3, 3] - h0[:, :3, 3])
-        d_rot = np.sqrt(np.sum((h1[:, :3, :3] - h0[:, :3, :3]) ** 2, axis=(1, 2)))
-        disp = np.linalg.norm(dc, axis=1) + self.radii * d_rot
-        return disp[self.pair_a] + disp[self.pair_b]
-
     def distances(self, data: pin.Data, candidates: np.ndarray, within: float = np.inf) -> NearPairs:
         """Exact (coal) distances of the ``candidates`` pairs that are < ``within`` (data: after FK)."""
+        return self.scan(data, candidates, within)[1]
+
+    def scan(self, data: pin.Data, candidates: np.ndarray, within: float = np.inf) -> tuple[np.ndarray, NearPairs]:
+        """Exact (coal) distance of every candidate pair (data: after FK), and the nearest points and
+        normals of those < ``within`` (only they are read back from coal: the others' distances
+        are all a lower bound needs)."""
         if self.n_pairs == 0 or len(candidates) == 0:
-            return EMPTY
+            return np.zeros(0), EMPTY
         pin.updateGeometryPlacements(self.model, data, self.geom, self.gdata)
-        ks, ds, pa, pb, nn = [], [], [], [], []
+        compute, geom, gdata = pin.computeDistance, self.geom, self.gdata
+        dist, near = [], []
         for k in candidates.tolist():
-            res = pin.computeDistance(self.geom, self.gdata, k)
+            res = compute(geom, gdata, k)
             d = res.min_distance
+            dist.append(d)
             if d < within:
-                ks.append(k)
-                ds.append(d)
-                pa.append(res.getNearestPoint1())
-                pb.append(res.getNearestPoint2())
-                nn.append(res.normal)
-        if not ks:
-            return EMPTY
-        return NearPairs(np.array(ks, dtype=int), np.array(ds), np.array(pa), np.array(pb), np.array(nn))
+                near.append((k, d, res.getNearestPoint1(), res.getNearestPoint2(), res.normal))
+        if not near:
+            return np.array(dist), EMPTY
+        ks, ds, pa, pb, nn = zip(*near)
+        return np.array(dist), NearPairs(np.array(ks, dtype=int), np.array(ds), np.array(pa), np.array(pb),
+                                         np.array(nn))
 
     def gradients(self, data: pin.Data, near: NearPairs) -> np.ndarray:
         """∂d/∂q (Eq. 10) of every near pair, k x len(columns); needs ``computeJointJacobians`` first."""
-        if not len(near):
+        k = len(near)
+        if not k:
             return np.zeros((0, len(self.columns)))
         jac = data.J[:, self.columns]
-        n = near.normal
-        ja = self.joint_of[self.pair_a[near.pairs]]
-        jb = self.joint_of[self.pair_b[near.pairs]]
-        lin = n @ jac[:3]
-        row_b = (lin + _cross(near.p_b, n) @ jac[3:]) * self.support_cols[jb]
-        row_a = (lin + _cross(near.p_a, n) @ jac[3:]) * self.support_cols[ja]
-        return row_b - row_a
+        n2 = np.vstack([near.normal, near.normal])
+        joints = np.concatenate([self.joint_of[self.pair_a[near.pairs]], self.joint_of[self.pair_b[near.pairs]]])
+        rows = (n2 @ jac[:3] + _cross(np.vstack([near.p_a, near.p_b]), n2) @ jac[3:]) * self.support_cols[joints]
+        return rows[k:] - rows[:k]
 
     def pair_names(self, k: int) -> tuple[str, str]:
         return self.names[k]

@@ -50,7 +50,14 @@ def task_jacobian(model: pin.Model, data: pin.Data, tasks: list[TaskRows], colum
     """The augmented task Jacobian J = [J_1; ...; J_N] (Eq. 4) of ``tasks``."""
     if not tasks:
         return np.zeros((0, len(columns)))
-    return np.vstack([descriptor_jacobian(model, data, t, columns) for t in tasks])
+    rows = []
+    for t in tasks:  # the rows of descriptor_jacobian, gathered before one column selection
+        full = pin.getFrameJacobian(model, data, t.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        if t.orientation:
+            rows.append(full[3:])
+        if t.position:
+            rows.append(full[:3])
+    return np.concatenate(rows)[:, columns]
 
 
 def frame_position(data: pin.Data, frame_id: int) -> np.ndarray:

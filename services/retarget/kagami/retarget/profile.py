@@ -20,6 +20,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Literal
@@ -174,17 +175,17 @@ class RobotProfile:
     actuators: Mapping[str, ActuatorParams]
     source: Path = field(compare=False)
 
-    @property
+    @cached_property
     def hand_joints(self) -> tuple[str, ...]:
         return tuple(j for h in self.hands.values() for j in h.joints)
 
-    @property
+    @cached_property
     def ik_joints(self) -> tuple[str, ...]:
         """Active joints driven by CCLIK: active minus head and hand joints (in profile order)."""
         skip = set(self.head_joints.joints) | set(self.hand_joints)
         return tuple(j for j in self.active_joints if j not in skip)
 
-    @property
+    @cached_property
     def reference_joints(self) -> tuple[str, ...]:
         """Joints carried by JointReference: IK joints then head joints (hands go via the servo)."""
         skip = set(self.hand_joints)

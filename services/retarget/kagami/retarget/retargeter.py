@@ -27,7 +27,7 @@ from kagami.protocol import TaskFrame
 from .cclik import CCLIK, StepResult, Target
 from .head import HeadLimits, head_goal, head_step
 from .model import RobotModel
-from .scaling import DescriptorMap, build_maps
+from .scaling import DescriptorMap, StackedMaps, build_maps
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +58,9 @@ class Retargeter:
         pin.framesForwardKinematics(robot.model, data, robot.q_reference)
         frames = {f.name: data.oMf[i].translation.copy() for i, f in enumerate(robot.model.frames)}
         self.maps: dict[str, DescriptorMap] = build_maps(self.profile, frames, human_lengths)
+        self._map_names = list(self.maps)
+        self._anchor_of = [(name, m.descriptor.anchor) for name, m in self.maps.items()]
+        self._scaling = StackedMaps.of(list(self.maps.values()))
         self.axes = np.asarray(self.profile.scaling.axes, dtype=float)
         self.min_confidence = min_confidence
         self.out_idx = robot.indices(self.profile.reference_joints)
@@ -79,21 +82,25 @@ class Retargeter:
         return Reference(self.profile.reference_joints, self.solver.q[self.out_idx].copy(), zeros, zeros.copy(), reason)
 
     def targets(self, frame: TaskFrame, count: bool = False) -> dict[str, Target]:
-        """Robot-frame targets of the profile descriptors present (with their anchors) in ``frame``."""
+        """Robot-frame targets of the profile descriptors present (with their anchors) in ``frame``
+        (:mod:`scaling`, all descriptors in one vectorized expression)."""
         descs = frame.descriptors
         index = {d.name: i for i, d in enumerate(descs)}
-        if descs:
-            pos = np.array([d.position for d in descs])
-            vel = np.array([d.velocity for d in descs])
-        out = {}
-        for name, m in self.maps.items():
-            i, j = index.get(name), index.get(m.descriptor.anchor)
+        rows, used = [], []
+        for r, (name, anchor) in enumerate(self._anchor_of):
+            i, j = index.get(name), index.get(anchor)
             if i is None or j is None or min(descs[i].confidence, descs[j].confidence) < self.min_confidence:
                 self.counts["descriptors_missing"] += int(count)
                 continue
-            p, v = m.target(pos[i], vel[i], pos[j], vel[j])
-            out[name] = Target(p, v)
-        return out
+            rows.append(r)
+            used += (descs[i], descs[j])
+        if not rows:
+            return {}
+        pos = np.array([d.position for d in used])
+        vel = np.array([d.velocity for d in used])
+        p, v = self._scaling.targets(rows, pos[0::2], vel[0::2], pos[1::2], vel[1::2])
+        names = self._map_names
+        return {names[r]: Target(p[k], v[k]) for k, r in enumerate(rows)}
 
     def _dt(self, target_ns: int) -> float:
         nominal = 1.0 / self.profile.gains.rate_hz

@@ -38,6 +38,32 @@ class DescriptorMap:
         return p, v
 
 
+@dataclass(frozen=True, eq=False)
+class StackedMaps:
+    """Several :class:`DescriptorMap` as arrays, to map many descriptors in one expression."""
+
+    scale: np.ndarray
+    """n"""
+    robot_anchor: np.ndarray
+    """n x 3"""
+    axes_t: np.ndarray
+    """M^T (the maps share the profile's axes)"""
+
+    @staticmethod
+    def of(maps: list[DescriptorMap]) -> StackedMaps:
+        axes = maps[0].axes if maps else np.eye(3)
+        if any(not np.array_equal(m.axes, axes) for m in maps):
+            raise ValueError("descriptor maps of one profile share its scaling axes")
+        return StackedMaps(np.array([m.scale for m in maps]), np.array([m.robot_anchor for m in maps]).reshape(-1, 3),
+                           np.ascontiguousarray(axes.T))
+
+    def targets(self, rows: list[int], p_h: np.ndarray, v_h: np.ndarray, anchor_p: np.ndarray, anchor_v: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`DescriptorMap.target` of maps ``rows`` at once (k x 3 inputs and outputs)."""
+        s = self.scale[rows, None]
+        return self.robot_anchor[rows] + s * ((p_h - anchor_p) @ self.axes_t), s * ((v_h - anchor_v) @ self.axes_t)
+
+
 def chain_length(points: Mapping[str, np.ndarray], segments: tuple[tuple[str, str], ...]) -> float:
     """Sum of segment lengths |p[b] - p[a]| over ``segments`` (names must be in ``points``)."""
     return float(sum(np.linalg.norm(np.asarray(points[b]) - np.asarray(points[a])) for a, b in segments))
