@@ -193,3 +193,25 @@ def test_reference_acceleration_spike_is_bounded_in_the_torque(talos):
     # unbounded, the spike's torque runs into the joint's saturation (22 N·m on the shoulder)
     assert np.max(np.abs(unbounded - base)) > 2.0 * np.max(np.abs(bounded - base))
     assert core.counters()["ref_acc_bounded"] >= 1
+
+
+def test_observer_integrates_over_the_robots_sample_times_not_the_publish_stamps(make_core, talos):
+    """A robot (or sim) preempted between measuring and publishing stamps its states late: with
+    ``sample_ns`` the residual is the one of the true intervals, whatever the stamps."""
+    names = list(talos.names)
+    states = _states(talos, 60)
+    rng = np.random.default_rng(5)
+
+    def run(jitter_ns: np.ndarray, with_sample: bool) -> np.ndarray:
+        core = make_core()
+        for (q, qd, tau, t), j in zip(states, jitter_ns):
+            core.on_state(names, q.tolist(), qd.tolist(), tau.tolist(), stamp_ns=t + int(j), recv_ns=t + int(j) + 1,
+                          sample_ns=t if with_sample else None)
+            core.tick(t + int(j) + 2)
+        return core.observer.r.copy()
+
+    jitter = np.cumsum(rng.uniform(0, 4e6, len(states)))  # 0-4 ms later each time, increasing
+    jitter = np.minimum(jitter, np.arange(len(states)) * 4e6)
+    exact = run(np.zeros(len(states)), True)
+    np.testing.assert_allclose(run(jitter, True), exact, atol=1e-9)
+    assert np.max(np.abs(run(jitter, False) - exact)) > 0.05  # the stamps alone would be off

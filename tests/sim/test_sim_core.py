@@ -182,3 +182,21 @@ def test_self_collision_stops_the_hand_at_the_torso(sim):
     f.set_targets(q, np.zeros(len(free.joints)))
     f.advance(2000)
     assert robot_contacts(free, f.data) == []
+
+
+def test_pacer_wall_at_is_the_states_measurement_time():
+    """A tick that starts late (or is preempted before publishing) still reports when its simulated
+    time was due on the wall clock: the interval between two states is the simulated one."""
+    p = Pacer(0.001, 1.0)
+    assert p.wall_at(0.0) is None  # before the first tick
+    sim = 0.0
+    p.steps_due(100.0, sim)
+    for wall in (100.005, 100.013, 100.0151, 100.020):  # late, then catching up
+        sim += p.steps_due(wall, sim) * 0.001
+        assert p.wall_at(sim) == pytest.approx(wall, abs=0.0005 + 1e-9)
+    assert p.wall_at(0.010) == pytest.approx(100.010)
+    assert Pacer(0.001, 2.0).wall_at(1.0) is None  # no schedule yet
+    fast = Pacer(0.001, 2.0)
+    fast.steps_due(10.0, 0.0)
+    assert fast.wall_at(1.0) == pytest.approx(10.5)  # twice real time
+    assert Pacer(0.001, 0.0).wall_at(1.0) is None  # free-running: no schedule

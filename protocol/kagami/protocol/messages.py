@@ -296,12 +296,19 @@ class JointCommand(Message, frozen=True, forbid_unknown_fields=True):
 
 
 class JointState(Message, frozen=True, forbid_unknown_fields=True):
-    """Measured joint positions, velocities and actuator torques."""
+    """Measured joint positions, velocities and actuator torques.
+
+    ``sample_ns``: when the joints had this state (monotonic clock of the publisher's host, ns), where
+    the publisher knows it better than its publish time ``header.stamp_ns`` (the sim: its simulated
+    time on the wall clock; a robot driver: the sensor sample time). A process preempted between
+    measuring and publishing otherwise makes the stamps lie about the intervals between states.
+    """
 
     names: NameList
     q: FloatList
     qd: FloatList
     tau: FloatList
+    sample_ns: Annotated[int, Meta(ge=0)] | None = None
 
     def __post_init__(self) -> None:
         _same_length(names=self.names, q=self.q, qd=self.qd, tau=self.tau)

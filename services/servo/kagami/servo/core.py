@@ -82,6 +82,12 @@ class Sample:
     stamp_ns: int
     recv_ns: int
     trace: Any = None
+    sample_ns: int | None = None
+    """When the robot measured the state (``JointState.sample_ns``), if it says; else the stamp."""
+
+    @property
+    def t_ns(self) -> int:
+        return self.stamp_ns if self.sample_ns is None else self.sample_ns
 
 
 @dataclass(frozen=True)
@@ -157,15 +163,16 @@ class ServoCore:
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
-                 recv_ns: int, trace: Any = None) -> None:
-        """Store the newest robot state (raises ValueError when joints are missing)."""
+                 recv_ns: int, trace: Any = None, sample_ns: int | None = None) -> None:
+        """Store the newest robot state (raises ValueError when joints are missing). ``sample_ns`` is
+        the robot's own measurement time (the observer integrates over its intervals), when known."""
         try:
             ix = self._state_map.index(names)
         except ValueError:
             self.stats["state_rejected"] += 1
             raise
         s = Sample(np.asarray(q, float)[ix], np.asarray(qd, float)[ix], np.asarray(tau, float)[ix], stamp_ns,
-                   recv_ns, trace)
+                   recv_ns, trace, sample_ns)
         with self._lock:
             if self._state is not None and stamp_ns <= self._state.stamp_ns:
                 self.stats["state_rejected"] += 1
@@ -212,7 +219,7 @@ class ServoCore:
         if s is self._observed:
             return
         self._observed = s
-        r = self.observer.update(s.stamp_ns / 1e9, H, C, g, s.qd, s.third - self._friction(s.qd))
+        r = self.observer.update(s.t_ns / 1e9, H, C, g, s.qd, s.third - self._friction(s.qd))
         i = int(np.argmax(np.abs(r)))
         self.residual = float(abs(r[i]))
         self.residual_joint = self.names[i]

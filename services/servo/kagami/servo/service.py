@@ -142,7 +142,7 @@ class ServoService:
     def _on_state(self, msg: JointState) -> None:
         try:
             self.core.on_state(msg.names, msg.q, msg.qd, msg.tau, msg.header.stamp_ns, time.monotonic_ns(),
-                               msg.header.trace())
+                               msg.header.trace(), msg.sample_ns)
         except ValueError as exc:
             self.node.count_error("states_rejected", "robot/state", exc)
 

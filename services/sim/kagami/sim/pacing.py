@@ -48,6 +48,14 @@ class Pacer:
             behind = self.max_lag_s
         return max(0, int(behind / self.dt + 0.5))
 
+    def wall_at(self, sim_time: float) -> float | None:
+        """The wall time (same clock as ``steps_due``'s) at which the schedule reaches ``sim_time``:
+        when a state of that simulated time "was measured". None before the first tick and when
+        free-running (no schedule)."""
+        if self.free or self.wall0 is None:
+            return None
+        return self.wall0 + (sim_time - self.sim0) / self.speed
+
 
 class RealTimeFactor:
     """Simulated seconds per wall second over a sliding window of (wall, sim) samples."""

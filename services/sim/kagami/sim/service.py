@@ -208,8 +208,10 @@ class SimService:
 
     def _publish_state(self) -> None:
         q, qd, tau = self.sim.state()
+        wall = self.pacer.wall_at(self.sim.time)  # the state's simulated time on the monotonic clock
         self.state_pub.put(JointState(header=self.state_pub.header(self.origin), names=self.names,
-                                      q=q.tolist(), qd=qd.tolist(), tau=tau.tolist()))
+                                      q=q.tolist(), qd=qd.tolist(), tau=tau.tolist(),
+                                      sample_ns=None if wall is None else max(0, int(wall * 1e9))))
 
     def _publish_contacts(self) -> None:
         data = self.sim.data
