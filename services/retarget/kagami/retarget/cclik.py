@@ -239,11 +239,11 @@ class CCLIK:
         else:
             qd_ik = np.zeros(len(self.ik))
 
-        held = not np.all(np.isfinite(qd_ik))
+        held = not math.isfinite(float(np.add.reduce(qd_ik)))  # any NaN/Inf makes the sum non-finite
         if held:
             self.counters.nonfinite_holds += 1
             qd_ik = np.zeros(len(self.ik))
-        over = np.max(np.abs(qd_ik) / self.vmax_ik) if len(qd_ik) else 0.0
+        over = float(np.maximum.reduce(np.abs(qd_ik) / self.vmax_ik)) if len(qd_ik) else 0.0
         velocity_scaled = bool(over > 1.0)
         if velocity_scaled:
             qd_ik = qd_ik / over
@@ -255,7 +255,7 @@ class CCLIK:
             for name, value in head.items():
                 q_new[self.robot.idx_q(name)] = value
         unclamped = q_new.copy()
-        q_new = np.clip(q_new, np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q))
+        q_new = np.minimum(np.maximum(q_new, np.minimum(self.lo_clamp, self.q)), np.maximum(self.hi_clamp, self.q))
         clamped = int(np.count_nonzero(q_new != unclamped))
         self.counters.limit_clamps += clamped
 
@@ -270,7 +270,7 @@ class CCLIK:
         self.q, self.qd = q_new, qd
         nearest = near.nearest()
         after = self.exact_at_q
-        min_after = float(after.distance.min()) if len(after) else None
+        min_after = float(np.minimum.reduce(after.distance)) if len(after) else None
         return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, n_checked_pairs=len(near), nearest=nearest,
                           nearest_names=self.collision.pair_names(nearest.pair) if nearest else None,
                           clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,

@@ -176,10 +176,11 @@ class SelfCollision:
         k = len(near)
         if not k:
             return np.zeros((0, len(self.columns)))
-        jac = data.J[:, self.columns]
-        n2 = np.vstack([near.normal, near.normal])
+        n2 = np.concatenate([near.normal, near.normal])
         joints = np.concatenate([self.joint_of[self.pair_a[near.pairs]], self.joint_of[self.pair_b[near.pairs]]])
-        rows = (n2 @ jac[:3] + _cross(np.vstack([near.p_a, near.p_b]), n2) @ jac[3:]) * self.support_cols[joints]
+        # [n^T, (p x n)^T] [J_lin; J_ang] for both points of every pair in one product
+        lever = np.concatenate([n2, _cross(np.concatenate([near.p_a, near.p_b]), n2)], axis=1)
+        rows = (lever @ data.J[:, self.columns]) * self.support_cols[joints]
         return rows[k:] - rows[:k]
 
     def pair_names(self, k: int) -> tuple[str, str]:

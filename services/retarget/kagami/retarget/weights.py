@@ -58,5 +58,5 @@ def composite_weights(w_jl: np.ndarray, w_col_pairs: list[np.ndarray] | np.ndarr
     if n == 0:
         return w_jl.copy()
     a = composite_index(n)
-    w_col = np.sum(np.asarray(w_col_pairs), axis=0) / n
+    w_col = np.add.reduce(np.asarray(w_col_pairs), axis=0) / n
     return a * w_jl + (1.0 - a) * w_col
