@@ -14,7 +14,6 @@ Last line: ``BENCH latency e2e_ms_p50=... e2e_ms_p99=...``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import threading
 import time
@@ -23,7 +22,7 @@ from collections import defaultdict
 import numpy as np
 
 from kagami.protocol import BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, TaskFrame
-from kagami.runtime.harness import ServiceProcess, TestBus
+from kagami.runtime.harness import ServiceProcess, TestBus, cpu_seconds
 
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ()), ("servo", ()), ("retarget", ()), ("sync", ()), ("perception", ("--body", "synthetic")),
@@ -32,13 +31,6 @@ HOPS = (("keypoints -> task frame", "kp", "frame"), ("task frame -> joint refere
         ("joint reference -> joint command", "ref", "cmd"), ("end to end", "kp", "cmd"))
 EXPECTED_HZ = {"human/keypoints": 14.0, "human/head": 20.0, "sync/frame": 200.0, "retarget/reference": 200.0,
                "robot/command": 200.0, "robot/state": 200.0}
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process (Linux /proc)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> int:
