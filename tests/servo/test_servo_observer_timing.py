@@ -215,3 +215,47 @@ def test_observer_integrates_over_the_robots_sample_times_not_the_publish_stamps
     exact = run(np.zeros(len(states)), True)
     np.testing.assert_allclose(run(jitter, True), exact, atol=1e-9)
     assert np.max(np.abs(run(jitter, False) - exact)) > 0.05  # the stamps alone would be off
+
+
+# ---------------------------------------------------------------- late and stale robot states
+
+
+def test_late_state_holds_posture_keeps_mode_and_a_dead_robot_halts(talos):
+    unit = UnitParams.load(default_params_path("talos"))
+    cfg = CoreConfig(adaptive_lead=False, lead_s=0.0, blend_s=0.001)
+    core = ServoCore(talos.dynamics, unit, talos.limits(unit), cfg)
+    names, q0, z = list(talos.names), talos.q_reference, [0.0] * len(talos.names)
+    P = 5_000_000
+
+    def tick(k: int, state: bool = True):  # noqa: ANN202
+        if state:
+            core.on_state(names, (q0 + 0.001 * k).tolist(), z, z, stamp_ns=k * P + 1, recv_ns=k * P + 2)
+        core.on_reference(names, q0.tolist(), z, z, source="r", seq=k, stamp_ns=k * P, recv_ns=k * P)
+        return core.tick(k * P + 3)
+
+    for k in range(1, 8):
+        res = tick(k)
+    assert core.mode.mode == "tracking" and res.tau is not None
+    last_q = q0 + 0.007
+    k = 8
+    while (k - 7) * P + 1 <= cfg.state_hold_s * 1e9:  # states stop (age (k − 7) P + 1 ns): not late yet
+        assert tick(k, state=False).tau is not None
+        k += 1
+    held = tick(k, state=False)  # late: the robot holds the last state's posture, mode kept
+    assert held.tau is None and core.mode.mode == "tracking"
+    np.testing.assert_allclose(held.position, last_q)
+    np.testing.assert_allclose(held.velocity, 0.0)
+    assert core.counters()["state_late_holds"] == 1
+    res = tick(k + 1)  # states back: tracking torque again
+    assert res.tau is not None and core.mode.mode == "tracking"
+    # a dead robot: position hold, then halted once the state is older than the timeout
+    k0 = k + 1
+    k = k0 + 1
+    torques = []
+    while core.mode.mode == "tracking":
+        torques.append(tick(k, state=False).tau is not None)
+        k += 1
+    assert core.mode.reason == "robot state stale"
+    assert sum(torques) == round(cfg.state_hold_s / 0.005) - 1  # torque only while the state is younger
+    assert (k - 1 - k0) * P / 1e9 == pytest.approx(cfg.state_timeout_s, abs=0.006)
+    assert core.counters()["state_late_holds"] == 2

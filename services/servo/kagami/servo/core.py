@@ -51,7 +51,8 @@ class CoreConfig:
     rate_hz: float = 200.0
     kp: float = 100.0
     ref_timeout_s: float = 0.1
-    state_timeout_s: float = 0.25
+    state_timeout_s: float = 0.5
+    state_hold_s: float = 0.05
     blend_s: float = 1.0
     fifo_depth: int = 2
     fifo_capacity: int = 8
@@ -151,6 +152,8 @@ class ServoCore:
         self._commands: deque[modes.Command] = deque(maxlen=16)
         self._blend: Blend | None = None
         self._hold: np.ndarray | None = None
+        self._late_hold: np.ndarray | None = None
+        """Posture held while the robot state is late (older than ``state_hold_s``)."""
         self.residual = 0.0
         self.residual_joint = ""
         self.tracking_error_max = 0.0
@@ -158,7 +161,7 @@ class ServoCore:
         self.coulomb = dyn.model.friction[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
-                      "position_holds": 0, "observer_states_dropped": 0,
+                      "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0,
                       "ref_acc_bounded": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
@@ -245,6 +248,16 @@ class ServoCore:
         self.stats["position_holds"] += 1
         return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
 
+    def _late_state_hold(self, s: Sample, changed: bool) -> TickResult:
+        """The robot state is late (a stalled robot, sim or link) but not yet stale: command no torque
+        computed from an old state; the robot's own position loop holds the posture of the last state
+        (in halted, the halt posture) until states come back, then the mode goes on. Counted once per
+        gap in ``state_late_holds``."""
+        if self._late_hold is None:
+            self._late_hold = (self._hold if self.mode.mode == "halted" and self._hold is not None else s.q).copy()
+            self.stats["state_late_holds"] += 1
+        return TickResult(self._late_hold.copy(), np.zeros_like(self._late_hold), None, changed, s.trace)
+
     def tick(self, now_ns: int) -> TickResult | None:
         """One servo period; None until a first robot state has arrived."""
         with self._lock:
@@ -286,6 +299,9 @@ class ServoCore:
         mode = self.mode.mode
         if mode == "estop" or t is None or not state_fresh:
             return self._position_hold(s.q, s.trace, changed)
+        if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
+            return self._late_state_hold(s, changed)
+        self._late_hold = None
         if mode == "tracking":
             assert ref is not None
             q_r, qd_r, clamped = clamp_reference(self.limits, ref.q, ref.qd)

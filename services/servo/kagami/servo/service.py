@@ -34,8 +34,10 @@ class ServoConfig:
     rate_hz: float = opt(200.0, "servo loop rate, Hz (robot/command is published once per tick)")
     kp: float = opt(100.0, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
     ref_timeout_s: float = opt(0.1, "a reference older than this halts the servo (smooth hold)")
-    state_timeout_s: float = opt(0.25, "a robot state older than this makes the servo hold position and halt "
-                                        "(0.25: above the sim's state gaps on a loaded machine, p99.9 ≈ 130 ms)")
+    state_timeout_s: float = opt(0.5, "a robot state older than this makes the servo hold position and halt "
+                                       "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)")
+    state_hold_s: float = opt(0.05, "a robot state older than this (but not yet stale): hold the posture of the "
+                                    "last state by the robot's position loop until states come back, mode kept")
     blend_s: float = opt(1.0, "duration of the smooth blend from the current posture on resume, s")
     fifo_depth: int = opt(2, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency)")
     fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
