@@ -259,3 +259,41 @@ def test_late_state_holds_posture_keeps_mode_and_a_dead_robot_halts(talos):
     assert sum(torques) == round(cfg.state_hold_s / 0.005) - 1  # torque only while the state is younger
     assert (k - 1 - k0) * P / 1e9 == pytest.approx(cfg.state_timeout_s, abs=0.006)
     assert core.counters()["state_late_holds"] == 2
+
+
+# ---------------------------------------------------------------- joints against their stops
+
+
+def test_a_joint_against_its_stop_is_left_out_of_detection_the_others_are_not(make_core, talos):
+    """The stop's reaction is an external torque on that joint only; a push elsewhere still counts."""
+    from kagami.servo.core import STOP_TOLERANCE
+    from kagami.servo.safety import at_mechanical_stop
+
+    lo, hi = talos.dynamics.q_min, talos.dynamics.q_max
+    q = 0.5 * (lo + hi)
+    j = list(talos.names).index("torso_2_joint")
+    for v, want in ((lo[j] - 0.001, True), (lo[j] + 0.9 * STOP_TOLERANCE, True), (lo[j] + 0.02, False),
+                    (hi[j], True)):
+        q2 = q.copy()
+        q2[j] = v
+        assert at_mechanical_stop(q2, lo, hi, STOP_TOLERANCE)[j] == want
+        assert not np.delete(at_mechanical_stop(q2, lo, hi, STOP_TOLERANCE), j).any()
+
+    # the same momentum jump, on a joint against its stop and away from it
+    names = list(talos.names)
+    def residual(qj: float) -> tuple[float, str, int]:
+        core = make_core()
+        q0 = talos.q_reference.copy()
+        q0[j] = qj
+        g = talos.dynamics.gravity(q0)
+        for k in range(1, 4):
+            qd = np.zeros(len(q0))
+            if k == 3:
+                qd[j] = 0.5  # a stop or a push gave torso_2 momentum the torque does not explain
+            core.on_state(names, q0.tolist(), qd.tolist(), g.tolist(), stamp_ns=k * 5_000_000, recv_ns=k * 5_000_000)
+            core.tick(k * 5_000_000 + 1)
+        return core.residual, core.residual_joint, core.counters()["stop_masked"]
+    free = residual(lo[j] + 0.05)
+    stop = residual(lo[j] - 0.001)
+    assert free[1] == "torso_2_joint" and free[2] == 0
+    assert stop[1] != "torso_2_joint" and stop[0] < 0.5 * free[0] and stop[2] > 0

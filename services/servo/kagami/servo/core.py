@@ -32,7 +32,7 @@ from .control import Gains, computed_torque, gravity_compensation, resolved_acce
 from .dynamics import Dynamics
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
-from .safety import Limits, all_finite, bound_acceleration, clamp_reference, saturate_torque
+from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
 from .timing import TickGrid
 from .transformer import Strategy, UnitParams, transform
 
@@ -41,6 +41,8 @@ ACC_PREDICT_MAX = 50.0
 """rad/s²: bound on the acceleration used to predict the hold interval."""
 FRICTION_EPS = 0.02
 """rad/s: velocity scale of the smoothed Coulomb friction sign."""
+STOP_TOLERANCE = 0.005
+"""rad: a joint this close to (or past) its URDF position limit rests against its mechanical stop."""
 STATE_BACKLOG = 64
 """Robot states kept for the observer between two ticks (320 ms at 200 Hz); beyond, the oldest are
 dropped (``observer_states_dropped``) and the observer restarts."""
@@ -161,7 +163,7 @@ class ServoCore:
         self.coulomb = dyn.model.friction[dyn.v_idx].copy() if cfg.friction_model else np.zeros(n)
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
-                      "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0,
+                      "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
                       "ref_acc_bounded": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
@@ -223,6 +225,12 @@ class ServoCore:
             return
         self._observed = s
         r = self.observer.update(s.t_ns / 1e9, H, C, g, s.qd, s.third - self._friction(s.qd))
+        # a joint against its mechanical stop feels the stop's reaction torque, on that joint only (r
+        # is decoupled per joint): that joint is left out of detection, the others still see a push
+        at_stop = at_mechanical_stop(s.q, self.dyn.q_min, self.dyn.q_max, STOP_TOLERANCE)
+        if at_stop.any():
+            self.stats["stop_masked"] += 1
+            r = np.where(at_stop, 0.0, r)
         i = int(np.argmax(np.abs(r)))
         self.residual = float(abs(r[i]))
         self.residual_joint = self.names[i]

@@ -73,3 +73,9 @@ def bound_acceleration(qdd: np.ndarray, acc_max: float) -> tuple[np.ndarray, int
         return qdd, 0
     out = np.clip(qdd, -acc_max, acc_max)
     return out, int(np.count_nonzero(out != qdd))
+
+
+def at_mechanical_stop(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, tolerance: float) -> np.ndarray:
+    """Joints within ``tolerance`` of (or past) their hard position limits: resting against the
+    stop, whose reaction torque the momentum observer sees as an external torque on that joint."""
+    return (q <= q_min + tolerance) | (q >= q_max - tolerance)
