@@ -185,3 +185,40 @@ def test_distance_change_bounds_hold(talos):
         d0, d1 = all_distances(talos, q0), all_distances(talos, q1)
         change = np.abs(d1 - d0)
         assert np.all(change <= sc.motion_bound(q1 - q0) + 1e-6)
+
+
+def test_motion_bound_holds_on_a_robot_with_unaligned_revolute_axes():
+    """iCub's URDF has joints about arbitrary axes (Pinocchio's RevoluteUnaligned): the reach of
+    each joint is measured from that axis, and the bound still holds."""
+    from kagami.retarget.collision import all_distances
+    from kagami.retarget.model import build_model
+    from kagami.retarget.profile import load_profile
+    icub = build_model(load_profile("icub"))
+    names = {icub.model.joints[k].shortname() for k in range(1, icub.model.njoints)}
+    assert "JointModelRevoluteUnaligned" in names
+    ik = icub.indices(icub.profile.ik_joints)
+    sc = SelfCollision(icub, ik)
+    rng = np.random.default_rng(11)
+    for _ in range(8):
+        q0 = icub.q_reference.copy()
+        q0[ik] += rng.uniform(-0.4, 0.4, len(ik))
+        q0 = np.clip(q0, icub.lower, icub.upper)
+        q1 = np.clip(q0 + rng.normal(0, 0.08, icub.model.nq), icub.lower, icub.upper)
+        change = np.abs(all_distances(icub, q1) - all_distances(icub, q0))
+        assert np.all(change <= sc.motion_bound(q1 - q0) + 1e-6)
+
+
+def test_stacked_maps_equal_the_per_descriptor_maps(talos):
+    """The vectorized scaling used per frame gives each DescriptorMap.target, whichever subset."""
+    from kagami.retarget.scaling import DescriptorMap, StackedMaps
+    rng = np.random.default_rng(2)
+    axes = np.array([[-1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]])
+    maps = [DescriptorMap(d, float(rng.uniform(0.5, 1.5)), rng.normal(size=3), axes)
+            for d in talos.profile.descriptors]
+    stacked = StackedMaps.of(maps)
+    for rows in ([0, 1, 2, 3][:len(maps)], [1, 3][:len(maps) - 1]):
+        p, v, ap, av = (rng.normal(size=(len(rows), 3)) for _ in range(4))
+        sp, sv = stacked.targets(rows, p, v, ap, av)
+        for k, r in enumerate(rows):
+            ep, ev = maps[r].target(p[k], v[k], ap[k], av[k])
+            assert np.allclose(sp[k], ep) and np.allclose(sv[k], ev)

@@ -128,6 +128,9 @@ class CCLIK:
         self.prev_near = np.zeros(0, dtype=int)
         self.lower_bound = np.full(self.collision.n_pairs, -np.inf)
         self.exact_at_q: NearPairs = EMPTY
+        self.covered = False
+        """The guard's last check was committed at self.q: every pair not in exact_at_q has a
+        lower bound at or beyond the activation distance, so _near needs no distance."""
         self.selected: str | None = None
         self.latched: dict[str, np.ndarray] = {}
         jac.forward(self.model, self.data, self.q)
@@ -235,7 +238,7 @@ class CCLIK:
             winv_jt = (J / w).T
             A = J @ winv_jt
             A.flat[::len(b) + 1] += g.damping**2
-            qd_ik = winv_jt @ np.linalg.solve(A, b)
+            qd_ik = winv_jt @ _solve(A, b)
         else:
             qd_ik = np.zeros(len(self.ik))
 
@@ -280,8 +283,10 @@ class CCLIK:
     def _near(self, within: float) -> NearPairs:
         """Pairs closer than ``within`` at the current q (self.data after FK), reusing exact
         distances the guard already computed at this q."""
-        need = self.lower_bound < within
         known = self.exact_at_q
+        if self.covered and within == self.profile.collision.activation_distance:
+            return known
+        need = self.lower_bound < within
         if len(known):
             need[known.pairs] = False
         fresh = np.flatnonzero(need)
@@ -306,6 +311,7 @@ class CCLIK:
     def _commit(self, found: NearPairs, lb: np.ndarray) -> None:
         self.lower_bound = lb
         self.exact_at_q = found
+        self.covered = True
 
     def _guard(self, q_new: np.ndarray, near: NearPairs, dd: np.ndarray) -> tuple[np.ndarray, bool]:
         margin = self.profile.collision.safety_margin
@@ -353,7 +359,22 @@ class CCLIK:
                 self._commit(found, lb)
                 return trial, True
         self.exact_at_q = EMPTY
+        self.covered = False
         return self.q.copy(), True
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0).
+
+    numpy's LAPACK gufunc directly: ``np.linalg.solve`` wraps it in ~4 µs of checks and an
+    ``errstate`` per call, a tenth of a CCLIK step; falls back to it if numpy moves the gufunc."""
+    return _SOLVE(a, b)
+
+
+try:
+    from numpy.linalg._umath_linalg import solve1 as _SOLVE
+except ImportError:  # pragma: no cover - other numpy layouts
+    _SOLVE = np.linalg.solve
 
 
 def _take(near: NearPairs, idx: np.ndarray) -> NearPairs:

@@ -123,17 +123,24 @@ class SelfCollision:
         self.motion = (sa & ~sb) * self.geometry_reach[self.pair_a] + (sb & ~sa) * self.geometry_reach[self.pair_b]
 
     def _geometry_reach(self) -> np.ndarray:
-        """R[g, i]: an upper bound on the distance from joint i's axis to any point of geometry g
-        (joint offsets along the chain + the bounding sphere), whatever the posture; 0 when joint i
-        does not move g."""
+        """R[g, i]: an upper bound on the distance from joint i's axis to any point of geometry g,
+        whatever the posture; 0 when joint i does not move g. The distance to a line is 1-Lipschitz,
+        so walking up the chain from g: R_i(g) = dist(o_c, axis_i) + |o_c → g| with o_c the next
+        joint origin toward g (or g's bounding-sphere centre), whose offset from joint i is fixed in
+        joint i's frame; |o_c → g| is the chain of joint offsets plus the bounding sphere. A
+        prismatic joint moves every point of g at its own speed: R = 1."""
         m = self.model
         reach = np.zeros((len(self.joint_of), m.nv))
         for g, j in enumerate(self.joint_of):
-            k, length = int(j), float(np.linalg.norm(self.centres[g]) + self.radii[g])
+            k = int(j)
+            offset = self.centres[g]  # in joint k's frame: the point the chain below k hangs from
+            below = float(self.radii[g])  # |that point -> farthest point of g|
             while k > 0:
                 jm = m.joints[k]
-                reach[g, jm.idx_v:jm.idx_v + jm.nv] = length
-                length += float(np.linalg.norm(m.jointPlacements[k].translation))
+                prismatic = jm.shortname().startswith("JointModelP")
+                reach[g, jm.idx_v:jm.idx_v + jm.nv] = 1.0 if prismatic else _axis_distance(jm, offset) + below
+                below += float(np.linalg.norm(offset))
+                offset = np.asarray(m.jointPlacements[k].translation, dtype=float)
                 k = int(m.parents[k])
         return reach
 
@@ -187,11 +194,33 @@ class SelfCollision:
         return self.names[k]
 
 
+def _axis_distance(jm: pin.JointModel, point: np.ndarray) -> float:
+    """Distance from a revolute joint's axis (through its origin, in its frame) to ``point``; the
+    distance to the origin for any other joint type (a bound for every rotation about the origin)."""
+    name = jm.shortname()
+    axis = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}.get(name)
+    if axis is None and name == "JointModelRevoluteUnaligned":
+        axis = tuple(np.asarray(jm.extract().axis, dtype=float))
+    if axis is not None:
+        a = np.asarray(axis) / np.linalg.norm(axis)
+        return float(np.linalg.norm(point - (point @ a) * a))
+    return float(np.linalg.norm(point))
+
+
+def _levi_civita() -> np.ndarray:
+    e = np.zeros((3, 3, 3))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        e[i, j, k], e[i, k, j] = 1.0, -1.0
+    return np.ascontiguousarray(e.reshape(3, 9).T)
+
+
+_EPS_T = _levi_civita()
+"""ε_ijk as a 9 x 3 matrix: (a_j b_k) @ it = a x b."""
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of k x 3 arrays (np.cross is slow for small arrays)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+    """Row-wise cross product of k x 3 arrays in two numpy calls (np.cross is slow for small arrays)."""
+    return (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _EPS_T
 
 
 def all_distances(robot: RobotModel, q: np.ndarray) -> np.ndarray:

@@ -48,20 +48,31 @@ class StackedMaps:
     """n x 3"""
     axes_t: np.ndarray
     """M^T (the maps share the profile's axes)"""
+    scale_col: np.ndarray
+    """scale as an n x 1 column"""
+    identity: bool
+    """M = I (x forward, y left, z up already): the products are skipped"""
 
     @staticmethod
     def of(maps: list[DescriptorMap]) -> StackedMaps:
         axes = maps[0].axes if maps else np.eye(3)
         if any(not np.array_equal(m.axes, axes) for m in maps):
             raise ValueError("descriptor maps of one profile share its scaling axes")
-        return StackedMaps(np.array([m.scale for m in maps]), np.array([m.robot_anchor for m in maps]).reshape(-1, 3),
-                           np.ascontiguousarray(axes.T))
+        scale = np.array([m.scale for m in maps], dtype=float)
+        return StackedMaps(scale, np.array([m.robot_anchor for m in maps]).reshape(-1, 3), np.ascontiguousarray(axes.T),
+                           scale[:, None], bool(np.array_equal(axes, np.eye(3))))
 
     def targets(self, rows: list[int], p_h: np.ndarray, v_h: np.ndarray, anchor_p: np.ndarray, anchor_v: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DescriptorMap.target` of maps ``rows`` at once (k x 3 inputs and outputs)."""
-        s = self.scale[rows, None]
-        return self.robot_anchor[rows] + s * ((p_h - anchor_p) @ self.axes_t), s * ((v_h - anchor_v) @ self.axes_t)
+        if len(rows) == len(self.scale):  # every descriptor present (the usual frame): no gathering
+            s, anchor = self.scale_col, self.robot_anchor
+        else:
+            s, anchor = self.scale[rows, None], self.robot_anchor[rows]
+        dp, dv = p_h - anchor_p, v_h - anchor_v
+        if not self.identity:
+            dp, dv = dp @ self.axes_t, dv @ self.axes_t
+        return anchor + s * dp, s * dv
 
 
 def chain_length(points: Mapping[str, np.ndarray], segments: tuple[tuple[str, str], ...]) -> float:
