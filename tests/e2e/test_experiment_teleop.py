@@ -214,3 +214,18 @@ def test_teleop_compose(inputs, kin):
         stack.down()
         stack.timings["down_s"] = time.monotonic() - t
         print("experiment-1 stack timings:", {k: round(v, 1) for k, v in stack.timings.items()})
+
+
+@pytest.mark.xfail(run=False, strict=True, reason=(
+    "not automated yet: the scene grasp (an object on the table into the bin) is not reliable. Tried with "
+    "--scene true, a still CMU frame (arms hanging), a closed-loop scripted operator (nudges sized from "
+    "the object's measured pose in sim/contacts, sync --max-nudge-offset-m 0.8) and a talos profile "
+    "variant holding the right hand's reference orientation (the shipped profile tracks hand positions "
+    "only, so the gripper's approach direction is not commanded): the fingertip centre gets within 1 cm "
+    "of the can or the ball, but the gripper's palm links touch the can's top and push it 3-4 cm away "
+    "before the fingers enclose it, and the ball rolls off the table; the grippers close on nothing "
+    "(measured -1.0 rad)."))
+def test_teleop_scene_grasp_into_bin():
+    """Experiment 1 with the scene: grasp an object, drop it in the bin, assert its final position
+    (ContactReport.objects) inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF)."""
+    raise AssertionError("not written")
