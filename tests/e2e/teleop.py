@@ -138,9 +138,10 @@ class Teleop:
 
     def say(self, text: str, timeout: float = 20.0) -> SpeechCommand:
         """Publish an utterance; returns its parse (speech/command)."""
-        n = len(self.parsed.messages)
-        self.say_pub.put(Utterance(header=self.say_pub.header(), text=text))
-        return self.parsed.wait_for(lambda c: c.text == text and self.parsed.messages.index(c) >= n, timeout)
+        utterance = Utterance(header=self.say_pub.header(), text=text)
+        self.say_pub.put(utterance)
+        trace = utterance.header.trace()
+        return self.parsed.wait_for(lambda c: c.header.origin == trace, timeout)
 
     def resume_tracking(self, timeout: float = 30.0) -> int:
         """Say "resume" until the servo tracks again (it refuses while a contact is present);
