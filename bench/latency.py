@@ -21,7 +21,8 @@ from collections import defaultdict
 
 import numpy as np
 
-from kagami.protocol import BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, TaskFrame
+from kagami.protocol import (BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, ServiceHealth,
+                             TaskFrame)
 from kagami.runtime.harness import ServiceProcess, TestBus, cpu_seconds
 
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -63,6 +64,8 @@ def main() -> int:
     bus.node.subscribe("retarget/reference", JointReference, on("ref", "retarget/reference"))
     bus.node.subscribe("robot/command", JointCommand, on("cmd", "robot/command"))
     bus.node.subscribe("robot/state", JointState, on("", "robot/state"))
+    servo_health: list[ServiceHealth] = []
+    bus.node.subscribe("health/servo", ServiceHealth, servo_health.append)
 
     procs = [ServiceProcess(bus, name, extra) for name, extra in STACK]
     try:
@@ -70,12 +73,14 @@ def main() -> int:
             p.wait_alive(90)
         time.sleep(3.0)  # links up, servo in tracking, FIFOs primed
         cpu0 = {p.service: cpu_seconds(p.proc.pid) for p in procs}
+        fifo0 = dict(servo_health[-1].counters) if servo_health else {}
         t0 = time.monotonic()
         measuring.set()
         time.sleep(args.seconds)
         measuring.clear()
         elapsed = time.monotonic() - t0
         cpu = {p.service: (cpu_seconds(p.proc.pid) - cpu0[p.service]) / elapsed * 100 for p in procs}
+        fifo1 = dict(servo_health[-1].counters) if servo_health else {}
     finally:
         for p in procs:
             p.stop()
@@ -103,6 +108,9 @@ def main() -> int:
         print(f"{suffix:<22} {counts[suffix] / elapsed:>8.1f} {hz:>9.1f}")
     print()
     print("CPU use per service (% of one core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items()))
+    fifo = {k: fifo1[k] - fifo0.get(k, 0) for k in fifo1 if k.startswith("fifo_")}
+    print("servo reference FIFO during the window (the latency/smoothness trade-off): "
+          + (", ".join(f"{k[5:]} {v}" for k, v in fifo.items()) or "no servo health seen"))
     e2e = results["end to end"]
     if e2e.size == 0:
         print(f"no joint command traced back to a keypoint ({len(kp)} keypoints seen)", file=sys.stderr)

@@ -56,7 +56,7 @@ class CoreConfig:
     state_timeout_s: float = 0.5
     state_hold_s: float = 0.05
     blend_s: float = 1.0
-    fifo_depth: int = 2
+    fifo_depth: int = 1
     fifo_capacity: int = 8
     observer_gain: float = 40.0
     contact_threshold: float = 8.0

@@ -39,7 +39,7 @@ class ServoConfig:
     state_hold_s: float = opt(0.05, "a robot state older than this (but not yet stale): hold the posture of the "
                                     "last state by the robot's position loop until states come back, mode kept")
     blend_s: float = opt(1.0, "duration of the smooth blend from the current posture on resume, s")
-    fifo_depth: int = opt(2, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency)")
+    fifo_depth: int = opt(1, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency: 1 tick = 5 ms)")
     fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
     observer_gain: float = opt(40.0, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
     contact_threshold: float = opt(8.0, "observer residual (max |r_i|, N m) that raises contact")
