@@ -111,6 +111,9 @@ def main() -> int:
     fifo = {k: fifo1[k] - fifo0.get(k, 0) for k in fifo1 if k.startswith("fifo_")}
     print("servo reference FIFO during the window (the latency/smoothness trade-off): "
           + (", ".join(f"{k[5:]} {v}" for k, v in fifo.items()) or "no servo health seen"))
+    print("note: these are pipeline latencies (a keypoint's first effect on a command). The robot's motion "
+          "also trails the operator's by sync's interpolation delay (--delay-s, default 0.1 s: keypoints "
+          "arrive every 71 ms at 14 Hz, so frames are interpolated between two samples rather than extrapolated).")
     e2e = results["end to end"]
     if e2e.size == 0:
         print(f"no joint command traced back to a keypoint ({len(kp)} keypoints seen)", file=sys.stderr)
