@@ -217,14 +217,14 @@ def test_teleop_compose(inputs, kin):
 
 
 @pytest.mark.xfail(run=False, strict=True, reason=(
-    "not automated yet: the scene grasp (an object on the table into the bin) is not reliable. Tried with "
-    "--scene true, a still CMU frame (arms hanging), a closed-loop scripted operator (nudges sized from "
-    "the object's measured pose in sim/contacts, sync --max-nudge-offset-m 0.8) and a talos profile "
-    "variant holding the right hand's reference orientation (the shipped profile tracks hand positions "
-    "only, so the gripper's approach direction is not commanded): the fingertip centre gets within 1 cm "
-    "of the can or the ball, but the gripper's palm links touch the can's top and push it 3-4 cm away "
-    "before the fingers enclose it, and the ball rolls off the table; the grippers close on nothing "
-    "(measured -1.0 rad)."))
+    "not automated yet: the sim's grippers cannot hold anything. In talos_reduced.urdf only "
+    "gripper_<side>_motor_double_link turns with gripper_<side>_joint; the inner links and all three "
+    "fingertips are fixed to the gripper base, so closing the hand (measured: the joint reaches -1.0 rad) "
+    "moves no finger (MuJoCo fingertip displacement 0.000 m). The approach itself was scripted and works "
+    "(--scene true, a still CMU frame, nudges sized from the object's pose in sim/contacts, sync "
+    "--max-nudge-offset-m 0.8, a profile variant holding the hand's reference orientation: fingertip "
+    "centre within 1.5 cm of the ball without touching it); the grasp needs the sim to model the "
+    "finger linkage (the full Talos URDF's mimic joints, or a parallel-jaw proxy)."))
 def test_teleop_scene_grasp_into_bin():
     """Experiment 1 with the scene: grasp an object, drop it in the bin, assert its final position
     (ContactReport.objects) inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF)."""
