@@ -29,8 +29,9 @@ Safety beyond the paper, in this order, each counted when it acts:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -59,9 +60,10 @@ class StepResult:
     qdd: np.ndarray
     weights: np.ndarray
     """Diagonal of W over the IK joints."""
-    n_checked_pairs: int
-    nearest: PairDistance | None
-    nearest_names: tuple[str, str] | None
+    near: NearPairs
+    """The N_c pairs within the activation distance at the start of the step (Eq. 16)."""
+    pair_names: Sequence[tuple[str, str]]
+    """Link names of every pair of the model (indexed like ``near.pairs``)."""
     clamped: int
     velocity_scaled: bool
     guard_acted: bool
@@ -71,6 +73,19 @@ class StepResult:
     min_distance_after: float | None = None
     """Exact minimum self-distance at the new posture among the pairs the guard checked (all pairs
     that could be under the activation distance); None when none could (all farther)."""
+
+    @property
+    def n_checked_pairs(self) -> int:
+        return len(self.near)
+
+    @cached_property
+    def nearest(self) -> PairDistance | None:
+        """The nearest of the N_c pairs (computed on demand: the service reads it at a low rate)."""
+        return self.near.nearest()
+
+    @cached_property
+    def nearest_names(self) -> tuple[str, str] | None:
+        return self.pair_names[self.nearest.pair] if self.nearest is not None else None
 
 
 @dataclass
@@ -271,11 +286,9 @@ class CCLIK:
         qd = (q_new - self.q) / dt
         qdd = (qd - self.qd) / dt
         self.q, self.qd = q_new, qd
-        nearest = near.nearest()
         after = self.exact_at_q
         min_after = float(np.minimum.reduce(after.distance)) if len(after) else None
-        return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, n_checked_pairs=len(near), nearest=nearest,
-                          nearest_names=self.collision.pair_names(nearest.pair) if nearest else None,
+        return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, near=near, pair_names=self.collision.names,
                           clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,
                           errors=errors, min_distance_after=min_after)
 

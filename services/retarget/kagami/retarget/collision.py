@@ -165,18 +165,19 @@ class SelfCollision:
             return np.zeros(0), EMPTY
         pin.updateGeometryPlacements(self.model, data, self.geom, self.gdata)
         compute, geom, gdata = pin.computeDistance, self.geom, self.gdata
-        dist, near = [], []
+        dist, ks, ds, pts = [], [], [], []
         for k in candidates.tolist():
             res = compute(geom, gdata, k)
             d = res.min_distance
             dist.append(d)
             if d < within:
-                near.append((k, d, res.getNearestPoint1(), res.getNearestPoint2(), res.normal))
-        if not near:
+                ks.append(k)
+                ds.append(d)
+                pts += (res.getNearestPoint1(), res.getNearestPoint2(), res.normal)
+        if not ks:
             return np.array(dist), EMPTY
-        ks, ds, pa, pb, nn = zip(*near)
-        return np.array(dist), NearPairs(np.array(ks, dtype=int), np.array(ds), np.array(pa), np.array(pb),
-                                         np.array(nn))
+        p = np.array(pts).reshape(-1, 3, 3)
+        return np.array(dist), NearPairs(np.array(ks), np.array(ds), p[:, 0], p[:, 1], p[:, 2])
 
     def gradients(self, data: pin.Data, near: NearPairs) -> np.ndarray:
         """∂d/∂q (Eq. 10) of every near pair, k x len(columns); needs ``computeJointJacobians`` first."""
