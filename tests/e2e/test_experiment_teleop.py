@@ -39,6 +39,8 @@ NUDGE_TOL_M = 0.01
 """Bound on |Δp_measured − (0.05, 0, 0)|: the settled hands are averaged over 1 s and still within
 3 mm, the IK converges on the target, the servo tracks it to about a millimetre."""
 LEFT_TOL_M = 0.005
+BLEND_S = 1.0
+"""The servo's resume blend (``--blend-s`` default): the robot moves from where it floated."""
 GRIPPER_CLOSED = -0.8
 """Talos gripper joint: open 0, closed −1 rad (profile); the unit reaches −1 against no object."""
 
@@ -89,7 +91,6 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     # 2. One frame of the clip held still. The clip's fastest motions can make the servo's
     # contact observer see a contact that is not there (floating: safe, not tracking); the
     # operator then says "resume", as on the real robot. The robot settles on the still pose.
-    t_frozen = time.monotonic_ns()
     op.freeze_body()
     time.sleep(1.0)
     out["false_contacts"] = float(sum(1 for a, b in zip(op.status.messages, op.status.messages[1:])
@@ -131,8 +132,9 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     hands = kin.hands(last.names, last.q)
     assert np.linalg.norm(hands["right"] - after.state["right"]) < 0.005, "closing the hand moved the arm"
 
-    # 5. The head followed the face video all along (pan only: the face swings sideways).
-    follow = head_following(op, t_frozen, prof.head_joints.pan, prof.head_joints.pan_sign)
+    # 5. The head followed the face video all along since the resume and its 1 s blend (pan only:
+    # the face swings sideways).
+    follow = head_following(op, t_tracking + int(BLEND_S * 1e9), prof.head_joints.pan, prof.head_joints.pan_sign)
     out.update({f"head_{k}": v for k, v in follow.items()})
     assert follow["pan_range_rad"] > 0.4, f"the face video barely moved the operator's pan: {follow}"
     assert follow["joint_range_rad"] > 0.4 and follow["err_rad"] < 0.06, f"the head did not follow: {follow}"
