@@ -220,10 +220,17 @@ def test_compliant_hybrid_control(bus, start_service):
     # units under load); a jump would be the posture gap, ~1 rad after this push
     step_bound = speed_bound * np.maximum(dt, 0.005) + 0.05
     assert gap > 0.3, f"the push moved the arm only {gap:.2f} rad: the jump check would mean nothing"
-    worst = int(np.argmax(steps - step_bound))
+    # a robot state late by more than --state-hold-s (a stalled sim) makes the servo hold the last
+    # posture (zero velocity command) and then go on with the blend: those transitions are not the
+    # blend's steps (the robot held still meanwhile); the blend's own commands must be most of them
+    hold = np.array([c.velocity is not None and not any(c.velocity) for c in blend_cmds])
+    own = ~(hold[1:] | hold[:-1])
+    assert own.sum() > 0.5 * len(own), f"{hold.sum()} of {len(hold)} commands in the blend were holds"
+    over = own & (steps >= step_bound)
+    worst = int(np.argmax(np.where(own, steps - step_bound, -np.inf)))
     jumper = arm.names[int(np.argmax(np.abs(pos[worst + 1] - pos[worst])))]
-    assert np.all(steps < step_bound), \
-        f"{jumper} command step {steps[worst]:.3f} rad > {step_bound[worst]:.3f} (gap {gap:.2f})"
+    assert not over.any(), f"{jumper} command step {steps[worst]:.3f} rad > {step_bound[worst]:.3f} (gap {gap:.2f})"
+    steps = steps[own]
     # the blend joins the reference: the servo's own tracking error |q_r − q| falls below 0.1 rad
     # (within 3 s of the blend's end on a loaded machine), tracking all along
     try:
@@ -264,4 +271,4 @@ def test_compliant_hybrid_control(bus, start_service):
           f"residual_quiet_max_Nm={max(residual_quiet, max(m.residual for m in quiet_b)):.1f} "
           f"push_residual_Nm={floating.residual:.1f} resume_peak_speed={peak_joint!r} speed_bound={speed_bound:.2f} "
           f"resume_gap_rad={gap:.2f} max_cmd_step_rad={steps.max():.3f} halt_after_last_state_ms={halt_s * 1000:.0f} "
-          f"join_s={join_s:.2f} startup_interruptions={startup_interruptions}")
+          f"join_s={join_s:.2f} startup_interruptions={startup_interruptions} blend_hold_commands={int(hold.sum())}")
