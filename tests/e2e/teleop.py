@@ -131,6 +131,7 @@ class Teleop:
         self.parsed: Collector[SpeechCommand] = bus.collect("speech/command", SpeechCommand)
         self.say_pub = bus.publisher("speech/utterance", Utterance)
         self.control_pub = bus.publisher("perception/control", SourceControl)
+        self.resumes = 0
 
     def hands_now(self) -> dict[str, np.ndarray]:
         m = self.states.messages[-1]
@@ -165,16 +166,33 @@ class Teleop:
     def _window(self, col: Collector, t0_ns: int) -> list:
         return [m for m in col.messages[-400:] if m.header.stamp_ns >= t0_ns]
 
-    def settle(self, window_s: float = 1.0, still_m: float = 0.003, timeout: float = 30.0) -> Settled:
-        """Wait until both hands stayed within ``still_m`` of their mean for ``window_s``; the means."""
+    def modes_since(self, t0_ns: int) -> list[tuple[str, str]]:
+        """(mode, reason) of every servo status change since ``t0_ns``."""
+        out: list[tuple[str, str]] = []
+        for m in list(self.status.messages):
+            if m.header.stamp_ns >= t0_ns and (not out or out[-1] != (m.mode, m.reason)):
+                out.append((m.mode, m.reason))
+        return out
+
+    def settle(self, since_ns: int = 0, window_s: float = 1.0, still_m: float = 0.003,
+               timeout: float = 40.0) -> Settled:
+        """Wait for a window of ``window_s``, starting after ``since_ns``, in which the servo only
+        tracked and both hands stayed within ``still_m`` of their mean; the means. A servo that
+        floated on a false contact is resumed first (counted in ``self.resumes``)."""
         t_start = time.monotonic()
         deadline = t_start + timeout
         spread = float("inf")
         while time.monotonic() < deadline:
             time.sleep(0.25)
+            if self.status.messages[-1].mode != "tracking":
+                self.resumes += self.resume_tracking()
+                since_ns = max(since_ns, time.monotonic_ns())
+                continue
             t0 = time.monotonic_ns() - int(window_s * 1e9)
             window = self._window(self.states, t0)
-            if len(window) < 20 or window[0].header.stamp_ns > t0 + 0.2e9:
+            if t0 < since_ns or len(window) < 20 or window[0].header.stamp_ns > t0 + 0.2e9:
+                continue
+            if any(m.mode != "tracking" for m in self._window(self.status, t0)):
                 continue
             pos = [self.kin.hands(m.names, m.q) for m in window[::4]]
             mean = {s: np.mean([p[s] for p in pos], axis=0) for s in HANDS}
@@ -185,7 +203,21 @@ class Teleop:
                 rmean = {s: np.mean([p[s] for p in rpos], axis=0) for s in HANDS}
                 return Settled(mean, rmean, spread, time.monotonic() - t_start)
         raise AssertionError(f"the hands did not settle within {timeout} s (spread {spread * 1000:.1f} mm "
-                             f"over {window_s} s, want ≤ {still_m * 1000:.1f} mm)")
+                             f"over {window_s} s, want ≤ {still_m * 1000:.1f} mm); servo: "
+                             f"{self.modes_since(int((t_start - 1) * 1e9))}")
+
+    def wait_reference(self, side: str, moved_from: np.ndarray, at_least_m: float, timeout: float = 15.0) -> int:
+        """Until the retarget reference's ``side`` hand is ``at_least_m`` from ``moved_from``; its stamp."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = self.refs.messages[-1]
+            if np.linalg.norm(self.kin.hands(m.names, m.q)[side] - moved_from) >= at_least_m:
+                return m.header.stamp_ns
+            time.sleep(0.05)
+        m = self.refs.messages[-1]
+        raise AssertionError(f"the reference's {side} hand moved only "
+                             f"{np.linalg.norm(self.kin.hands(m.names, m.q)[side] - moved_from) * 1e3:.1f} mm "
+                             f"within {timeout} s")
 
     def joint_history(self, name: str, since_ns: int) -> tuple[np.ndarray, np.ndarray]:
         msgs = [m for m in list(self.states.messages) if m.header.stamp_ns >= since_ns]

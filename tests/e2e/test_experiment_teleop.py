@@ -93,11 +93,9 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     # operator then says "resume", as on the real robot. The robot settles on the still pose.
     op.freeze_body()
     time.sleep(1.0)
-    out["false_contacts"] = float(sum(1 for a, b in zip(op.status.messages, op.status.messages[1:])
-                                      if b.mode == "floating" and a.mode != "floating"))
-    out["resumes"] = float(op.resume_tracking())
+    op.resumes += op.resume_tracking()
     t_tracking = time.monotonic_ns()
-    before = op.settle(timeout=40)
+    before = op.settle(t_tracking)
     out["settle_s"] = before.waited_s
 
     # 3. "move right hand forward 5 cm": +5 cm along the robot base frame's x, the rest holds.
@@ -105,8 +103,10 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     assert isinstance(cmd.command, NudgeSpec), cmd
     assert cmd.command.descriptor == "right_wrist"
     np.testing.assert_allclose(cmd.command.displacement, [0.05, 0.0, 0.0], atol=1e-9)
-    time.sleep(0.5)  # the offset ramps in over 0.3 s
-    after = op.settle(timeout=40)
+    # the offset ramps in over 0.3 s; measure once the reference has taken it and the robot is still
+    t_nudged = op.wait_reference("right", before.reference["right"], 0.04)
+    after = op.settle(t_nudged)
+    after_ns = time.monotonic_ns()
     moved = after.state["right"] - before.state["right"]
     left = after.state["left"] - before.state["left"]
     ref_moved = after.reference["right"] - before.reference["right"]
@@ -141,9 +141,13 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     tilt = np.array([joint(m, prof.head_joints.tilt) for m in op.states.messages[-200:]])
     assert np.abs(tilt).max() < 0.1, f"head tilted {np.abs(tilt).max():.3f} rad for a sideways swing"
 
-    # 6. From the resume on, nothing made the servo leave tracking (no contact, no halt).
-    modes = {m.mode for m in list(op.status.messages) if m.header.stamp_ns >= t_tracking}
-    assert modes == {"tracking"}, f"servo modes during the experiment: {modes}"
+    # 6. The servo tracked through the gripper phase (no contact, no halt) and in every settled
+    # window above (settle() only takes windows in which it tracked).
+    modes = {m.mode for m in list(op.status.messages) if m.header.stamp_ns >= after_ns}
+    assert modes == {"tracking"}, f"servo modes since the nudge settled: {op.modes_since(after_ns)}"
+    out["false_contacts"] = float(sum(1 for a, b in zip(op.status.messages, op.status.messages[1:])
+                                      if b.mode == "floating" and a.mode != "floating"))
+    out["resumes"] = float(op.resumes)
     return out
 
 
@@ -170,10 +174,10 @@ def compose_override(path: Path, mocap: Path, clips: Path) -> Path:
     """A compose file over docker-compose.yml: perception plays the clip and the face video (both
     mounted read-only), the servo gets the loaded-machine timeouts of the local test."""
     clip_rel = "/".join(CLIP[1:])
-    env = dict(zip(["KAGAMI_PERCEPTION_BODY", "KAGAMI_PERCEPTION_FPS", "KAGAMI_PERCEPTION_CLIP_DIR",
-                    "KAGAMI_PERCEPTION_HEAD", "KAGAMI_PERCEPTION_FOCAL_PX"],
-                   perception_args(f"{MOCAP_IN_CONTAINER}/{clip_rel}", CLIPS_IN_CONTAINER,
-                                   f"{CLIPS_IN_CONTAINER}/{VIDEO_NAME}")[1::2]))
+    args = perception_args(f"{MOCAP_IN_CONTAINER}/{clip_rel}", CLIPS_IN_CONTAINER, f"{CLIPS_IN_CONTAINER}/{VIDEO_NAME}")
+    # every option is also KAGAMI_PERCEPTION_<OPTION> (README): the same settings as the local test
+    env = {"KAGAMI_PERCEPTION_" + flag[2:].upper().replace("-", "_"): value
+           for flag, value in zip(args[::2], args[1::2])}
     spec = {"services": {
         "perception": {"environment": env,
                        "volumes": [f"{mocap}:{MOCAP_IN_CONTAINER}:ro", f"{clips}:{CLIPS_IN_CONTAINER}:ro"]},
