@@ -297,3 +297,35 @@ def test_a_joint_against_its_stop_is_left_out_of_detection_the_others_are_not(ma
     stop = residual(lo[j] - 0.001)
     assert free[1] == "torso_2_joint" and free[2] == 0
     assert stop[1] != "torso_2_joint" and stop[0] < 0.5 * free[0] and stop[2] > 0
+
+
+# ---------------------------------------------------------------- torque over a held interval
+
+
+def test_interval_mean_torque_from_the_unit_model():
+    """A joint moving through held-command intervals of a stiff unit (the identified torso pitch
+    unit): the unit model's mean over each interval is close to the true mean, the end sample is
+    biased by about k_p·q̇·P/2 (several N·m at 1 rad/s)."""
+    from kagami.servo.transformer import interval_mean_torque, unit_torque
+
+    unit = UnitParams.load(default_params_path("talos")).select(["torso_2_joint"])
+    inertia, sub, P = 6.0, 100, 0.005
+    q, qd = np.zeros(1), np.array([-1.0])
+    rng = np.random.default_rng(2)
+    err_model, err_end = [], []
+    for _ in range(40):
+        q_c = q + qd * P + rng.uniform(-0.004, 0.004, 1)  # a command held for one interval
+        qd_c = qd.copy()
+        q0, qd0, taus = q.copy(), qd.copy(), []
+        for _ in range(sub):  # the joint under the unit, fine steps
+            tau = unit_torque(unit, q_c, qd_c, q, qd)
+            taus.append(tau)
+            qd = qd + tau / inertia * (P / sub)
+            q = q + qd * (P / sub)
+        tau_end = unit_torque(unit, q_c, qd_c, q, qd)
+        true = np.mean(taus, axis=0)
+        err_model.append(float(abs(interval_mean_torque(unit, tau_end, q, q0, qd, qd0) - true)[0]))
+        err_end.append(float(abs(tau_end - true)[0]))
+    print(f"\nINTERVAL mean |error| end sample {np.mean(err_end):.2f} N·m, unit model {np.mean(err_model):.3f} N·m")
+    assert np.mean(err_end) > 2.0  # the end sample alone: biased by N·m
+    assert np.mean(err_model) < 0.2 * np.mean(err_end)

@@ -34,7 +34,7 @@ from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
 from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
 from .timing import TickGrid
-from .transformer import Strategy, UnitParams, transform
+from .transformer import Strategy, UnitParams, interval_mean_torque, transform
 
 
 ACC_PREDICT_MAX = 50.0
@@ -223,8 +223,11 @@ class ServoCore:
     def _observe(self, s: Sample, H: np.ndarray, C: np.ndarray, g: np.ndarray) -> None:
         if s is self._observed:
             return
-        self._observed = s
-        r = self.observer.update(s.t_ns / 1e9, H, C, g, s.qd, s.third - self._friction(s.qd))
+        prev, self._observed = self._observed, s
+        # the unit torque's mean over the interval ending at this state (the observer's zero-order
+        # hold then integrates exactly that), from the unit model and the joint's motion
+        tau = s.third if prev is None else interval_mean_torque(self.unit, s.third, s.q, prev.q, s.qd, prev.qd)
+        r = self.observer.update(s.t_ns / 1e9, H, C, g, s.qd, tau - self._friction(s.qd))
         # a joint against its mechanical stop feels the stop's reaction torque, on that joint only (r
         # is decoupled per joint): that joint is left out of detection, the others still see a push
         at_stop = at_mechanical_stop(s.q, self.dyn.q_min, self.dyn.q_max, STOP_TOLERANCE)

@@ -120,6 +120,21 @@ def unit_torque(p: UnitParams, q_c: np.ndarray, qd_c: np.ndarray | None, q: np.n
     return np.clip(p.kp * (q_c - q) + p.kf * vel - p.kd * qd + p.bias, -p.tau_max, p.tau_max)
 
 
+def interval_mean_torque(p: UnitParams, tau_end: np.ndarray, q: np.ndarray, q_prev: np.ndarray, qd: np.ndarray,
+                         qd_prev: np.ndarray) -> np.ndarray:
+    """Mean unit torque over one robot interval, from the torque sampled at its end.
+
+    The unit holds its command (q_c, q̇_c) over the interval, so by its own law
+    τ(s) − τ_end = k_p (q_end − q(s)) + k_d (q̇_end − q̇(s)): a joint moving at 1 rad/s through a
+    5 ms interval changes a stiff unit's torque by k_p·5 mrad (10-30 N·m on the torso), and the end
+    sample alone is biased by half of that for as long as the motion lasts. With the joint moving
+    linearly over the interval, the mean is ½(τ_start + τ_end), τ_start = τ_end + k_p Δq + k_d Δq̇
+    (saturated like the unit). Used by the momentum observer (``observer.py``).
+    """
+    start = np.clip(tau_end + p.kp * (q - q_prev) + p.kd * (qd - qd_prev), -p.tau_max, p.tau_max)
+    return 0.5 * (tau_end + start)
+
+
 def predicted_state(q: np.ndarray, qd: np.ndarray, horizon_s: float,
                     qdd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(q̂, q̂̇) = (q + q̇ h + ½ q̈ h², q̇ + q̈ h): the joint state at the middle of the coming hold
