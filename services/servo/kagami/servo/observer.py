@@ -61,7 +61,9 @@ class MomentumObserver:
         trapezoid rule on the torque would average the two ends of the interval instead, which is
         wrong by Δτ·dt/2 at every torque step: under load (late commands, jumping reference
         accelerations) torque steps of 90 N·m in 7 ms made that error 10 N·m, a false contact
-        (measured; see services/servo/README.md).
+        (measured; see services/servo/README.md). ``tau`` is therefore the torque *of the interval*
+        ending at ``t``: the servo core passes its mean from the unit model
+        (``transformer.interval_mean_torque``), a plain torque sample also works (held torque).
 
         A gap longer than ``max_gap_s`` (a lost or late state: the integral would be wrong, and a
         wrong integral looks like contact) or time going backwards restarts the observer.
