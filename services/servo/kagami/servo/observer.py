@@ -50,7 +50,7 @@ class MomentumObserver:
 
     def update(self, t: float, H: np.ndarray, C: np.ndarray, g: np.ndarray, qd: np.ndarray,
                tau: np.ndarray) -> np.ndarray:
-        """Feed one sample at time ``t`` (s, the state's stamp); returns the residual r (N·m per joint).
+        """Feed one sample at time ``t`` (s, when the state was measured); returns the residual r (N·m per joint).
 
         The integral advances by the *measured* interval dt = t − t_prev (never a nominal period:
         under load states arrive 2–8 ms apart instead of 5 ms). The actuator torque is integrated
