@@ -26,10 +26,11 @@ from kagami.servo.robot import ServoRobot
 
 pytestmark = [pytest.mark.slow]
 
-SERVO = ("--ref-timeout-s", "0.5")
+SERVO = ("--ref-timeout-s", "1.0")
 """The reference timeout is raised because a loaded 2-core machine starves sync/retarget for more
-than 100 ms now and then (a *reference stale* halt: safe, but not this experiment). Everything
-else is the servo's default, the state timeout and the contact detector included."""
+than 100 ms now and then, under two extra busy loops for more than 0.5 s (a *reference stale*
+halt: safe, but not this experiment). Everything else is the servo's default, the state timeout
+and the contact detector included."""
 HAND = "arm_left_7_link"
 GESTURE = "raise_both"
 """Both arms raised out to the sides: the hands are clear of the body and every joint is ≥ 39 mrad
