@@ -107,9 +107,11 @@ def test_estop_latches_until_reset_and_stop_resume(bus, start_service, reference
     send("stop")
     s = status.wait_for(lambda m: m.mode == "halted" and m.reason == "stop command"
                         and m.header.stamp_ns > r.header.stamp_ns, 5)
-    # status at 10 Hz plus one per mode change
+    # status at 10 Hz plus one per mode change: counted over 2 s of the servo's own stamps (delivery
+    # may lag on a loaded machine; the window closes when a later status has arrived)
     t0 = s.header.stamp_ns
-    time.sleep(2.0)
-    recent = [m for m in status.messages if m.header.stamp_ns > t0]
+    t1 = t0 + 2_000_000_000
+    status.wait_for(lambda m: m.header.stamp_ns > t1, 15)
+    recent = [m for m in status.messages if t0 < m.header.stamp_ns <= t1]
     assert 15 <= len(recent) <= 25, len(recent)
     assert recent[-1].loop is not None and recent[-1].loop.rate_hz == 200.0
