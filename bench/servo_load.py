@@ -2,7 +2,7 @@
 
 Starts sim, servo, retarget, sync and perception (synthetic operator, one gesture) as real
 processes on an isolated Zenoh bus, adds ``--busy`` CPU busy loops (``while 1: pass``), and for
-``--seconds`` counts the contacts the servo raises (its own ``contacts`` counter: with nobody
+``--seconds`` counts the share of time the servo is tracking, the contacts it raises (its own ``contacts`` counter: with nobody
 pushing, every one is false unless the robot really touches something), the peak observer
 residual it reports, its late-state holds, and the gaps of the sim's state stream (measurement
 times ``sample_ns``, and publish stamps).
@@ -38,6 +38,7 @@ def main() -> int:
     measuring = threading.Event()
     stamps: list[tuple[int, int | None]] = []
     residuals: list[float] = []
+    tracking: list[bool] = []
     modes: list[tuple[str, str]] = []
     health: list[dict[str, int]] = []
 
@@ -50,6 +51,7 @@ def main() -> int:
         if measuring.is_set():
             with lock:
                 residuals.append(m.residual)
+                tracking.append(m.mode == "tracking")
                 if not modes or modes[-1] != (m.mode, m.reason):
                     modes.append((m.mode, m.reason))
 
@@ -99,8 +101,9 @@ def main() -> int:
           f"p99.9 {p999:.1f} max {gmax:.1f}; publish stamp after measurement ms: p99 "
           f"{np.percentile(lag, 99):.1f} max {lag.max():.1f}")
     rmax = max(residuals) if residuals else float("nan")
+    tracking_pct = 100.0 * float(np.mean(tracking)) if tracking else 0.0
     print(f"BENCH servo_load contacts={d['contacts']} residual_max_Nm={rmax:.1f} state_gap_ms_p999={p999:.0f} "
-          f"state_gap_ms_max={gmax:.0f} late_holds={d['state_late_holds']} busy={args.busy} "
+          f"state_gap_ms_max={gmax:.0f} late_holds={d['state_late_holds']} tracking_pct={tracking_pct:.0f} busy={args.busy} "
           f"gesture={args.gesture or 'all'} seconds={args.seconds:.0f}")
     return 0
 
