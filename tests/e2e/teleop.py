@@ -19,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 
 from kagami.perception import bvh
-from kagami.protocol import (HeadPose, JointReference, JointState, ServoStatus, SourceControl, SpeechCommand,
-                             Utterance)
+from kagami.protocol import (HeadPose, JointReference, JointState, ServiceHealth, ServoStatus, SourceControl,
+                             SpeechCommand, Utterance)
 from kagami.retarget.model import RobotModel
 from kagami.retarget.profile import build_model, load_profile
 from kagami.runtime.harness import Collector, TestBus
@@ -129,6 +129,7 @@ class Teleop:
         self.heads: Collector[HeadPose] = bus.collect("human/head", HeadPose)
         self.status: Collector[ServoStatus] = bus.collect("servo/status", ServoStatus)
         self.parsed: Collector[SpeechCommand] = bus.collect("speech/command", SpeechCommand)
+        self.speech_health: Collector[ServiceHealth] = bus.collect("health/speech", ServiceHealth)
         self.say_pub = bus.publisher("speech/utterance", Utterance)
         self.control_pub = bus.publisher("perception/control", SourceControl)
         self.resumes = 0
@@ -137,12 +138,16 @@ class Teleop:
         m = self.states.messages[-1]
         return self.kin.hands(m.names, m.q)
 
-    def say(self, text: str, timeout: float = 20.0) -> SpeechCommand:
+    def say(self, text: str, timeout: float = 30.0) -> SpeechCommand:
         """Publish an utterance; returns its parse (speech/command)."""
         utterance = Utterance(header=self.say_pub.header(), text=text)
         self.say_pub.put(utterance)
         trace = utterance.header.trace()
-        return self.parsed.wait_for(lambda c: c.header.origin == trace, timeout)
+        try:
+            return self.parsed.wait_for(lambda c: c.header.origin == trace, timeout)
+        except TimeoutError:
+            health = self.speech_health.messages[-1:] or ["no health/speech"]
+            raise AssertionError(f"no parse of {text!r} within {timeout} s; speech said: {health[0]}") from None
 
     def resume_tracking(self, timeout: float = 30.0) -> int:
         """Say "resume" until the servo tracks again (it refuses while a contact is present);
