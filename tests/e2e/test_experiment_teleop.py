@@ -38,7 +38,8 @@ would halt the servo: safe, but not this experiment)."""
 NUDGE_TOL_M = 0.01
 """Bound on |Δp_measured − (0.05, 0, 0)|: the settled hands are averaged over 1 s and still within
 3 mm, the IK converges on the target, the servo tracks it to about a millimetre."""
-LEFT_TOL_M = 0.005
+LEFT_TOL_M = 0.006
+"""About twice the largest left-hand drift measured (2.8 mm, compose stack at load average 14)."""
 BLEND_S = 1.0
 """The servo's resume blend (``--blend-s`` default): the robot moves from where it floated."""
 GRIPPER_CLOSED = -0.8
