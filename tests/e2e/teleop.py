@@ -4,9 +4,10 @@ kinematics of the robot's measured joint state), and the experiment itself, writ
 local process stack and the docker compose stack (``tests/e2e/test_experiment_teleop.py``).
 
 Why a frozen clip: a moving clip keeps moving the hands, so a 5 cm nudge would drown in the
-motion. The experiment first lets the real clip drive the body (the right hand is measured to
-follow its wave), then switches perception to one frame of the same clip held still, lets the
-robot settle, and measures each command as the change of the settled hand positions.
+motion. The experiment first lets the real clip drive the body (the joint reference's right hand
+is measured to follow its wave), then switches perception to one frame of the same clip held
+still, lets the robot settle, and measures each command as the change of the settled hand
+positions.
 """
 
 from __future__ import annotations
