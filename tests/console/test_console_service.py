@@ -12,7 +12,7 @@ from kagami.runtime.harness import ServiceProcess
 
 pytestmark = pytest.mark.timeout(180)
 
-ENC = "application/json;kagami.JointState/1"
+ENC = "application/json;kagami.JointState/2"
 
 
 def state(seq: int, names: list[str], q: list[float]) -> JointState:

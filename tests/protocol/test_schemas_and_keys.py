@@ -27,7 +27,7 @@ def test_no_stray_schema_files() -> None:
 
 def test_schema_validates_example_shape() -> None:
     s = schema.json_schema(p.JointState)
-    assert s["$id"] == "kagami.JointState/1"
+    assert s["$id"] == "kagami.JointState/2"
     assert json.dumps(s)
 
 

@@ -29,7 +29,7 @@ def test_help_lists_commands() -> None:
 
 def test_schema_and_keys() -> None:
     out = run("schema", "JointState")
-    assert out.returncode == 0 and json.loads(out.stdout)["$id"] == "kagami.JointState/1"
+    assert out.returncode == 0 and json.loads(out.stdout)["$id"] == "kagami.JointState/2"
     assert run("schema", "Nope").returncode == 2
     keys = run("keys", "--robot", "g1")
     assert "kagami/g1/robot/state" in keys.stdout

@@ -38,12 +38,12 @@ class EncodeError(ValueError):
 
 
 def schema_id(message_type: type[Message]) -> str:
-    """Schema identifier carried in the Zenoh encoding, e.g. ``kagami.JointState/1``."""
+    """Schema identifier carried in the Zenoh encoding, e.g. ``kagami.JointState/2``."""
     return f"kagami.{message_type.__name__}/{message_type.VERSION}"
 
 
 def encoding_string(message_type: type[Message]) -> str:
-    """Full Zenoh encoding string, e.g. ``application/json;kagami.JointState/1``."""
+    """Full Zenoh encoding string, e.g. ``application/json;kagami.JointState/2``."""
     return f"application/json;{schema_id(message_type)}"
 
 

@@ -304,6 +304,9 @@ class JointState(Message, frozen=True, forbid_unknown_fields=True):
     measuring and publishing otherwise makes the stamps lie about the intervals between states.
     """
 
+    VERSION: ClassVar[int] = 2
+    """2: ``sample_ns`` added (version-1 readers reject it as an unknown field)."""
+
     names: NameList
     q: FloatList
     qd: FloatList
