@@ -76,3 +76,20 @@ def test_health_reports_rates_and_counters(bus: TestBus, node: Node) -> None:
     bus.wait_alive("perception", True, 10)
     node.close()
     bus.wait_alive("perception", False, 10)
+
+
+def test_commands_are_never_dropped_streams_are(node: Node) -> None:
+    """Delivery policy of the protocol's key table: an e-stop, an utterance, a gripper command or a
+    push blocks on a congested link (and goes first); a 200 Hz stream drops instead of stalling."""
+    import zenoh
+
+    from kagami.protocol import TOPICS, HandCommand, JointCommand, ServoCommand, TaskFrame
+    commands = {t.suffix for t in TOPICS if t.delivery == "command"}
+    assert {"servo/command", "speech/utterance", "hands/command", "robot/hands", "sim/wrench"} <= commands
+    assert all(t.rate in ("on demand", "per utterance") for t in TOPICS if t.delivery == "command")
+    for suffix, msg, blocks in (("servo/command", ServoCommand, True), ("hands/command", HandCommand, True),
+                                ("robot/command", JointCommand, False), ("sync/frame", TaskFrame, False)):
+        pub = node.publisher(suffix, msg)._pub
+        want = zenoh.CongestionControl.BLOCK if blocks else zenoh.CongestionControl.DROP
+        assert pub.congestion_control == want, suffix
+        assert (pub.priority == zenoh.Priority.INTERACTIVE_HIGH) == blocks, suffix

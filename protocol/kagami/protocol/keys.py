@@ -9,12 +9,24 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Literal
 
 from . import messages as m
 
 ROOT = "kagami"
 DEFAULT_ROBOT = "talos"
 _SEGMENT = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+Delivery = Literal["stream", "command"]
+"""How a key's samples travel when the network is congested:
+
+- ``stream``: periodic data where only the newest sample matters (keypoints, frames, references,
+  joint commands and states, status): a congested link drops samples, so a real-time loop never
+  blocks on a slow subscriber;
+- ``command``: operator requests where every sample matters (an e-stop, an utterance, a gripper
+  command, a push): the publisher blocks rather than drop, and they go at a higher priority than
+  the streams."""
 
 
 @dataclass(frozen=True)
@@ -27,6 +39,7 @@ class Topic:
     subscribers: str
     rate: str
     doc: str
+    delivery: Delivery = "stream"
 
 
 TOPICS: tuple[Topic, ...] = (
@@ -35,13 +48,13 @@ TOPICS: tuple[Topic, ...] = (
     Topic("human/head", m.HeadPose, "perception", "sync, console", "~20 Hz",
           "Operator head pan/tilt from the face tracker (Sec. VI)."),
     Topic("speech/utterance", m.Utterance, "console, `kagami say`, any tool", "speech", "on demand",
-          "Operator text to parse."),
+          "Operator text to parse.", delivery="command"),
     Topic("speech/command", m.SpeechCommand, "speech", "sync (nudges), console (parse shown)", "per utterance",
-          "Parse result of one utterance, or its rejection (Sec. V)."),
+          "Parse result of one utterance, or its rejection (Sec. V).", delivery="command"),
     Topic("servo/command", m.ServoCommand, "speech, console", "servo, sync (stop/estop/reset clear nudges)",
-          "on demand", "stop / resume / estop / reset requests."),
+          "on demand", "stop / resume / estop / reset requests.", delivery="command"),
     Topic("hands/command", m.HandCommand, "speech, console", "servo", "on demand",
-          "Hand open/close requests (bypass retargeting, Sec. V)."),
+          "Hand open/close requests (bypass retargeting, Sec. V).", delivery="command"),
     Topic("sync/frame", m.TaskFrame, "sync", "retarget", "200 Hz",
           "Synchronized task-space targets (Sec. II-A)."),
     Topic("retarget/reference", m.JointReference, "retarget", "servo, console", "200 Hz (one per frame)",
@@ -53,15 +66,15 @@ TOPICS: tuple[Topic, ...] = (
     Topic("robot/command", m.JointCommand, "servo", "sim or a real robot", "200 Hz",
           "Position commands for position-controlled joints (Sec. VIII)."),
     Topic("robot/hands", m.HandCommand, "servo", "sim or a real robot", "on demand",
-          "Gripper commands passed through by the servo."),
+          "Gripper commands passed through by the servo.", delivery="command"),
     Topic("robot/state", m.JointState, "sim or a real robot", "servo, console", "200 Hz",
           "Measured joint state."),
     Topic("sim/contacts", m.ContactReport, "sim", "console, tests", "20 Hz",
           "Ground-truth contacts and object poses."),
     Topic("sim/wrench", m.ExternalWrench, "console, tests", "sim", "on demand",
-          "Push a robot body (simulated person)."),
+          "Push a robot body (simulated person).", delivery="command"),
     Topic("perception/control", m.SourceControl, "console", "perception", "on demand",
-          "Choose and start/stop the body motion source."),
+          "Choose and start/stop the body motion source.", delivery="command"),
     Topic("health/*", m.ServiceHealth, "every service (`health/<service>`)", "console, `kagami status`", "1 Hz",
           "Rates, error counters and loop timing of a service."),
 )
@@ -119,10 +132,11 @@ def resolve(robot: str, name: str) -> str:
 
 def markdown_table() -> str:
     """The key table of ``protocol/README.md``."""
-    rows = ["| key (under `kagami/<robot>/`) | message | published by | read by | rate | meaning |",
-            "|---|---|---|---|---|---|"]
+    rows = ["| key (under `kagami/<robot>/`) | message | published by | read by | rate | delivery | meaning |",
+            "|---|---|---|---|---|---|---|"]
     for t in TOPICS:
-        rows.append(f"| `{t.suffix}` | `{t.message.__name__}` | {t.publishers} | {t.subscribers} | {t.rate} | {t.doc} |")
-    rows.append("| `@alive/<service>` | liveliness token | every service | `kagami status`, console, tests | — | "
+        rows.append(f"| `{t.suffix}` | `{t.message.__name__}` | {t.publishers} | {t.subscribers} | {t.rate} | "
+                    f"{t.delivery} | {t.doc} |")
+    rows.append("| `@alive/<service>` | liveliness token | every service | `kagami status`, console, tests | — | — | "
                 "Present while the service runs; deleted when it exits or its lease expires. |")
     return "\n".join(rows)

@@ -17,7 +17,7 @@ from typing import Generic, TypeVar
 import zenoh
 
 from kagami.protocol import (DecodeError, Header, LoopStats, Message, ServiceHealth, Trace, alive_key,
-                             alive_prefix, decode, encode, encoding_string, key)
+                             alive_prefix, decode, encode, encoding_string, key, topic_for_key)
 
 from .config import CommonConfig
 from .loop import RateLoop
@@ -41,10 +41,13 @@ class Publisher(Generic[M]):
         self.suffix = suffix
         self.key = key(node.robot, suffix)
         self.message_type = message_type
+        # a command key (e-stop, utterance, gripper, push) is never dropped: the put blocks on a
+        # congested link and goes ahead of the streams; a stream drops instead (protocol ``Delivery``)
+        command = topic_for_key(self.key).delivery == "command"
         self._pub = node.session.declare_publisher(
             self.key, encoding=zenoh.Encoding(encoding_string(message_type)),
-            congestion_control=zenoh.CongestionControl.DROP, express=express,
-            priority=priority or zenoh.Priority.DATA,
+            congestion_control=zenoh.CongestionControl.BLOCK if command else zenoh.CongestionControl.DROP,
+            express=express, priority=priority or (zenoh.Priority.INTERACTIVE_HIGH if command else zenoh.Priority.DATA),
             reliability=zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT)
 
     def header(self, origin: Trace | None = None) -> Header:
