@@ -4,9 +4,11 @@ Runs the service's pipeline (scaling + CCLIK + safety guard, all self-collision 
 profile) once per frame at 200 Hz on every BVH clip under ../shared/data/mocap (skipped when
 absent; a synthetic two-arm motion is timed instead) and prints one table: hand and elbow position
 error after scaling (p50/p95, mm), joint-limit violations, minimum exact self-distance over the
-clip, peak joint velocity, step time. Ends with
+clip, peak joint velocity, the time of the CCLIK step (``step``: Eqs. 1-18 and the guard, timed by
+the step itself) and of the whole per-frame pipeline (``frame``: frame checks, scaling, head and the
+step; what session 1 reported as the step). Ends with
 ``BENCH retarget step_ms_p50=... step_ms_p99=... limit_violations=... min_self_dist_mm=...
-hand_err_mm_p50=... hand_err_mm_p95=...``.
+hand_err_mm_p50=... hand_err_mm_p95=... frame_ms_p50=... frame_ms_p99=... frame_cpu_ms_p50=...``.
 
     .venv/bin/python bench/retarget.py [--robot talos] [--rate 200] [--distance-every 20]
 """
@@ -81,26 +83,30 @@ def main(argv: list[str] | None = None) -> int:
         runs.append(("synthetic", retarget_track(robot, names, pts, args.rate, distance_every=args.distance_every)))
 
     head = (f"{'clip':44s} {'frames':>6s} {'hand p50':>8s} {'hand p95':>8s} {'elb p50':>8s} {'elb p95':>8s} "
-            f"{'viol':>4s} {'min d mm':>8s} {'peak qd':>7s} {'step p50':>8s} {'step p99':>8s} {'guard':>5s}")
+            f"{'viol':>4s} {'min d mm':>8s} {'peak qd':>7s} {'step p50':>8s} {'step p99':>8s} {'frame p50':>9s} {'guard':>5s}")
     print(head)
     print("-" * len(head))
     for name, r in runs:
         m = r.metrics()
         print(f"{name[:44]:44s} {int(m['frames']):6d} {m['hand_err_mm_p50']:8.2f} {m['hand_err_mm_p95']:8.2f} "
               f"{m['elbow_err_mm_p50']:8.2f} {m['elbow_err_mm_p95']:8.2f} {int(m['limit_violations']):4d} "
-              f"{m['min_self_dist_mm']:8.2f} {m['peak_qd']:7.2f} {m['step_ms_p50']:8.3f} {m['step_ms_p99']:8.3f} "
-              f"{int(m['guard_acts']):5d}")
+              f"{m['min_self_dist_mm']:8.2f} {m['peak_qd']:7.2f} {m['cclik_ms_p50']:8.3f} {m['cclik_ms_p99']:8.3f} "
+              f"{m['step_ms_p50']:9.3f} {int(m['guard_acts']):5d}")
     steps = np.concatenate([r.step_s for _, r in runs]) * 1e3
     cpu = np.concatenate([r.step_cpu_s for _, r in runs]) * 1e3
+    cclik = np.concatenate([r.cclik_s for _, r in runs]) * 1e3
     hand = np.concatenate([r.errors(("left_wrist", "right_wrist")) for _, r in runs]) * 1e3
     viol = sum(r.limit_violations for _, r in runs)
     min_d = min(float(np.min(r.min_distance)) for _, r in runs if len(r.min_distance)) * 1e3
-    print(f"all: {len(steps)} steps, step ms p50 {np.median(steps):.3f} p95 {np.percentile(steps, 95):.3f} "
+    print(f"all: {len(steps)} frames, frame ms p50 {np.median(steps):.3f} p95 {np.percentile(steps, 95):.3f} "
           f"p99 {np.percentile(steps, 99):.3f} (wall); CPU p50 {np.median(cpu):.3f} p99 {np.percentile(cpu, 99):.3f}; "
           f"total {time.perf_counter() - t_start:.1f} s")
-    print(f"BENCH retarget step_ms_p50={np.median(steps):.3f} step_ms_p99={np.percentile(steps, 99):.3f} "
+    print(f"CCLIK step alone (Eqs. 1-18 + guard): p50 {np.median(cclik):.3f} p99 {np.percentile(cclik, 99):.3f} ms; "
+          f"the whole per-frame pipeline (checks, scaling, head, CCLIK): p50 {np.median(steps):.3f} ms")
+    print(f"BENCH retarget step_ms_p50={np.median(cclik):.3f} step_ms_p99={np.percentile(cclik, 99):.3f} "
           f"limit_violations={viol} min_self_dist_mm={min_d:.2f} hand_err_mm_p50={np.median(hand):.2f} "
-          f"hand_err_mm_p95={np.percentile(hand, 95):.2f} step_cpu_ms_p50={np.median(cpu):.3f}")
+          f"hand_err_mm_p95={np.percentile(hand, 95):.2f} frame_ms_p50={np.median(steps):.3f} "
+          f"frame_ms_p99={np.percentile(steps, 99):.3f} frame_cpu_ms_p50={np.median(cpu):.3f}")
     return 0
 
 

@@ -29,6 +29,7 @@ Safety beyond the paper, in this order, each counted when it acts:
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -73,6 +74,8 @@ class StepResult:
     min_distance_after: float | None = None
     """Exact minimum self-distance at the new posture among the pairs the guard checked (all pairs
     that could be under the activation distance); None when none could (all farther)."""
+    elapsed_s: float = 0.0
+    """Wall-clock time the step took (s)."""
 
     @property
     def n_checked_pairs(self) -> int:
@@ -212,6 +215,7 @@ class CCLIK:
         ``nudges``: Δp per descriptor (robot frame). ``selected``: speech-selected descriptor.
         ``head``: desired head joint values (already limited by :mod:`head`), moved in this step.
         """
+        t_start = time.perf_counter()
         g, model, data = self.gains, self.model, self.data
         self.counters.steps += 1
         nudges = nudges or {}
@@ -290,7 +294,7 @@ class CCLIK:
         min_after = float(np.minimum.reduce(after.distance)) if len(after) else None
         return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, near=near, pair_names=self.collision.names,
                           clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,
-                          errors=errors, min_distance_after=min_after)
+                          errors=errors, min_distance_after=min_after, elapsed_s=time.perf_counter() - t_start)
 
     # ------------------------------------------------------------ distances and the final guard
     def _near(self, within: float) -> NearPairs:

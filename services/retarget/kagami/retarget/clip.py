@@ -43,9 +43,11 @@ class ClipResult:
     positions: np.ndarray
     """T x D x 3 robot descriptor positions after each step."""
     step_s: np.ndarray
-    """Wall-clock time of each frame's pipeline step (s)."""
+    """Wall-clock time of each frame's pipeline (s): checks, scaling, head and the CCLIK step."""
     step_cpu_s: np.ndarray
-    """Thread CPU time of each step (s): what the step costs without preemption by other processes."""
+    """Thread CPU time of each frame's pipeline (s): its cost without preemption by other processes."""
+    cclik_s: np.ndarray
+    """Wall-clock time of the CCLIK step alone (Eqs. 1-18 and the safety guard, ``StepResult.elapsed_s``)."""
     min_distance: np.ndarray
     """T exact minimum self-distance per frame (m)."""
     limit_violations: int
@@ -70,6 +72,8 @@ class ClipResult:
             "peak_qd": float(np.max(np.abs(self.qd))) if len(self.qd) else 0.0,
             "step_ms_p50": float(np.median(self.step_s) * 1e3), "step_ms_p99": float(np.percentile(self.step_s, 99) * 1e3),
             "step_cpu_ms_p50": float(np.median(self.step_cpu_s) * 1e3),
+            "cclik_ms_p50": float(np.median(self.cclik_s) * 1e3) if len(self.cclik_s) else float("nan"),
+            "cclik_ms_p99": float(np.percentile(self.cclik_s, 99) * 1e3) if len(self.cclik_s) else float("nan"),
             "frames_per_s": float(len(self.step_s) / max(np.sum(self.step_s), 1e-12)),
             "guard_acts": float(self.counters.get("collision_guard_acts", 0)),
             "limit_clamps": float(self.counters.get("limit_clamps", 0)),
@@ -114,6 +118,7 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
     positions = np.zeros((T, D, 3))
     step_s = np.zeros(T)
     step_cpu = np.zeros(T)
+    cclik = np.full(T, np.nan)
     min_d = []
     violations = 0
     lo, hi = robot.lower, robot.upper
@@ -125,6 +130,8 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
         t0, c0 = time.perf_counter(), time.thread_time()
         ref = rt.process(frame)
         step_s[k], step_cpu[k] = time.perf_counter() - t0, time.thread_time() - c0
+        if ref is not None and ref.result is not None:
+            cclik[k] = ref.result.elapsed_s
         assert ref is not None
         q[k], qd[k], qdd[k] = ref.q, ref.qd, ref.qdd
         full = rt.solver.q
@@ -143,5 +150,5 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
             min_d.append(d)
     return ClipResult(times=np.arange(T) / rate, names=profile.reference_joints, q=q, qd=qd, qdd=qdd,
                       descriptor_names=desc_names, targets=targets, positions=positions, step_s=step_s,
-                      step_cpu_s=step_cpu,
+                      step_cpu_s=step_cpu, cclik_s=cclik[np.isfinite(cclik)],
                       min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters())
