@@ -26,43 +26,47 @@ from .robot import ServoRobot, default_params_path
 from .transformer import UnitParams
 
 
+_CORE = CoreConfig()
+"""The servo core's defaults: the options below take theirs from it (one source of truth)."""
+
+
 @dataclass(frozen=True)
 class ServoConfig:
     profile: str = opt("talos", "robot profile: a name (talos) or a path to a profile .toml")
     unit_params: str = opt("", "identified position-control-unit parameters (JSON from `kagami servo identify`); "
                                "default: services/servo/params/<profile>.json")
-    rate_hz: float = opt(200.0, "servo loop rate, Hz (robot/command is published once per tick)")
-    kp: float = opt(100.0, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
-    ref_timeout_s: float = opt(0.1, "a reference older than this halts the servo (smooth hold)")
-    state_timeout_s: float = opt(0.5, "a robot state older than this makes the servo hold position and halt "
+    rate_hz: float = opt(_CORE.rate_hz, "servo loop rate, Hz (robot/command is published once per tick)")
+    kp: float = opt(_CORE.kp, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
+    ref_timeout_s: float = opt(_CORE.ref_timeout_s, "a reference older than this halts the servo (smooth hold)")
+    state_timeout_s: float = opt(_CORE.state_timeout_s, "a robot state older than this makes the servo hold position and halt "
                                        "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)")
-    state_hold_s: float = opt(0.05, "a robot state older than this (but not yet stale): hold the posture of the "
+    state_hold_s: float = opt(_CORE.state_hold_s, "a robot state older than this (but not yet stale): hold the posture of the "
                                     "last state by the robot's position loop until states come back, mode kept")
-    blend_s: float = opt(1.0, "duration of the smooth blend from the current posture on resume, s")
-    fifo_depth: int = opt(1, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency: 1 tick = 5 ms)")
-    fifo_capacity: int = opt(8, "reference FIFO capacity; older entries are dropped")
-    observer_gain: float = opt(40.0, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
-    contact_threshold: float = opt(8.0, "observer residual (max |r_i|, N m) that raises contact")
-    contact_release: float = opt(4.0, "residual below which the contact is considered gone (hysteresis)")
-    contact_ticks: int = opt(3, "consecutive samples above the threshold needed to raise contact")
-    lead_s: float = opt(0.005, "transformer prediction horizon, s, when it cannot be derived from the robot's "
+    blend_s: float = opt(_CORE.blend_s, "duration of the smooth blend from the current posture on resume, s")
+    fifo_depth: int = opt(_CORE.fifo_depth, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency: 1 tick = 5 ms)")
+    fifo_capacity: int = opt(_CORE.fifo_capacity, "reference FIFO capacity; older entries are dropped")
+    observer_gain: float = opt(_CORE.observer_gain, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
+    contact_threshold: float = opt(_CORE.contact_threshold, "observer residual (max |r_i|, N m) that raises contact")
+    contact_release: float = opt(_CORE.contact_release, "residual below which the contact is considered gone (hysteresis)")
+    contact_ticks: int = opt(_CORE.contact_ticks, "consecutive samples above the threshold needed to raise contact")
+    lead_s: float = opt(_CORE.lead_s, "transformer prediction horizon, s, when it cannot be derived from the robot's "
                                "tick grid (remote robot clock) or --adaptive-lead is off")
-    adaptive_lead: bool = opt(True, "derive the prediction horizon from the robot's tick grid (state stamps): "
+    adaptive_lead: bool = opt(_CORE.adaptive_lead, "derive the prediction horizon from the robot's tick grid (state stamps): "
                                     "(n - 1/2) robot periods, n = robot ticks until the command applies")
-    predict_acceleration: bool = opt(True, "transformer predicts the hold interval with the model's acceleration "
+    predict_acceleration: bool = opt(_CORE.predict_acceleration, "transformer predicts the hold interval with the model's acceleration "
                                            "for the commanded torque (else constant velocity)")
-    robot_period_s: float = opt(0.005, "the robot's control/state period, s (the sim's 200 Hz)")
-    unit_delay_s: float = opt(0.001, "the position control unit's own delay added to the horizon, s (the sim's "
+    robot_period_s: float = opt(_CORE.robot_period_s, "the robot's control/state period, s (the sim's 200 Hz)")
+    unit_delay_s: float = opt(_CORE.unit_delay_s, "the position control unit's own delay added to the horizon, s (the sim's "
                                      "1 kHz units: one physics step)")
     strategy: Literal["position", "velocity"] = opt(
         "position", "transformer output: position (torque as a position offset τ/k_p, velocity command = measured "
                     "velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)")
-    auto_start: bool = opt(True, "enter tracking on the first fresh references after start-up (later: resume)")
-    friction_model: bool = opt(True, "use the URDF's joint damping/friction in the observer and as feed-forward")
-    floating_damping: float = opt(3.0, "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
+    auto_start: bool = opt(_CORE.auto_start, "enter tracking on the first fresh references after start-up (later: resume)")
+    friction_model: bool = opt(_CORE.friction_model, "use the URDF's joint damping/friction in the observer and as feed-forward")
+    floating_damping: float = opt(_CORE.floating_damping, "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
                                        "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
                                        "gravity compensation")
-    ref_acc_max: float = opt(30.0, "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
+    ref_acc_max: float = opt(_CORE.ref_acc_max, "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
                                     "second differences spike under load); 0 = unbounded")
     torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
     phase_lock_s: float = opt(3.0, "at start, wait up to this long for the robot state and start the loop just "
