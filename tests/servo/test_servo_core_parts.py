@@ -306,3 +306,22 @@ def test_fit_recovers_unit_parameters_from_simulated_joints():
     np.testing.assert_allclose(fit.kf, p.kf, rtol=0.05)
     assert fit.takes_velocity() and fit.default_strategy() == "position"
     assert fit.tau_max[2] == pytest.approx(78.0, rel=0.01)  # joint c saturates (kp * 0.1 rad > 78 N·m)
+
+
+def test_shipped_unit_parameters_match_the_profile_they_were_identified_on():
+    """params/talos.json was identified on the sim, whose units come from the profile's [actuators]:
+    a profile change that is not followed by `kagami servo identify` fails here (the transformer
+    would otherwise invert the wrong units)."""
+    from kagami.retarget.profile import load_profile
+    from kagami.servo.robot import default_params_path
+    from kagami.servo.transformer import UnitParams
+
+    profile = load_profile("talos")
+    params = UnitParams.load(default_params_path("talos"))
+    assert set(params.names) == set(profile.reference_joints), "servo joints differ: re-run `kagami servo identify`"
+    for i, name in enumerate(params.names):
+        act = profile.actuators[name]
+        assert abs(params.kp[i] / act.kp_position - 1) < 0.05, (name, params.kp[i], act.kp_position)
+        assert abs(params.kd[i] / act.kv_velocity - 1) < 0.05, (name, params.kd[i], act.kv_velocity)
+        if np.isfinite(params.tau_max[i]):  # inf: the excitation never saturated this unit (identify.py)
+            assert params.tau_max[i] == pytest.approx(act.torque_limit, rel=0.02), name
