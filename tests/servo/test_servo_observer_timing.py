@@ -329,3 +329,38 @@ def test_interval_mean_torque_from_the_unit_model():
     print(f"\nINTERVAL mean |error| end sample {np.mean(err_end):.2f} N·m, unit model {np.mean(err_model):.3f} N·m")
     assert np.mean(err_end) > 2.0  # the end sample alone: biased by N·m
     assert np.mean(err_model) < 0.2 * np.mean(err_end)
+
+
+def test_the_resume_blend_pauses_while_late_states_hold_the_robot(talos):
+    """A sim stall during the resume blend: the robot is held at the last state's posture, so when
+    states return the blend goes on from where it was (no step by the stalled time)."""
+    unit = UnitParams.load(default_params_path("talos"))
+    cfg = CoreConfig(adaptive_lead=False, lead_s=0.0, blend_s=1.0, auto_start=True)
+    core = ServoCore(talos.dynamics, unit, talos.limits(unit), cfg)
+    names, q0, z = list(talos.names), talos.q_reference, [0.0] * len(talos.names)
+    P = 5_000_000
+
+    def tick(k: int, state: bool = True):  # noqa: ANN202
+        if state:
+            core.on_state(names, q0.tolist(), z, z, stamp_ns=k * P + 1, recv_ns=k * P + 2)
+        core.on_reference(names, (q0 + 0.3).tolist(), z, z, source="r", seq=k, stamp_ns=k * P, recv_ns=k * P)
+        return core.tick(k * P + 3)
+
+    k = 1
+    while core.mode.mode != "tracking":
+        tick(k)
+        k += 1
+    for _ in range(40):  # 0.2 s of the blend
+        tick(k)
+        k += 1
+    before = core.blend_progress(k * P + 3)
+    assert 0.15 < before < 0.25
+    stall = 60  # 0.3 s without states: late-state holds
+    for _ in range(stall):
+        assert tick(k, state=False).tau is None or core.mode.mode == "tracking"
+        k += 1
+    assert core.counters()["state_late_holds"] >= 1
+    tick(k)  # states are back
+    after = core.blend_progress(k * P + 3)
+    # progressed by the ticks before the robot was held (state_hold_s), not by the stall
+    assert after - before == pytest.approx(cfg.state_hold_s / cfg.blend_s, abs=0.012)  # unpaused: +0.35

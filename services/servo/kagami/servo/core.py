@@ -156,6 +156,8 @@ class ServoCore:
         self._hold: np.ndarray | None = None
         self._late_hold: np.ndarray | None = None
         """Posture held while the robot state is late (older than ``state_hold_s``)."""
+        self._late_since_ns: int | None = None
+        """When the current run of late states began (the resume blend pauses meanwhile)."""
         self.residual = 0.0
         self.residual_joint = ""
         self.tracking_error_max = 0.0
@@ -311,7 +313,14 @@ class ServoCore:
         if mode == "estop" or t is None or not state_fresh:
             return self._position_hold(s.q, s.trace, changed)
         if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
+            if self._late_since_ns is None:
+                self._late_since_ns = now_ns
             return self._late_state_hold(s, changed)
+        if self._late_since_ns is not None and self._blend is not None:
+            # the robot held still through the late states: the resume blend pauses with it, so the
+            # command goes on from where the blend was instead of stepping by the time it lost
+            self._blend = replace(self._blend, t0_ns=self._blend.t0_ns + now_ns - self._late_since_ns)
+        self._late_since_ns = None
         self._late_hold = None
         if mode == "tracking":
             assert ref is not None
@@ -376,6 +385,14 @@ class ServoCore:
 
     def tick_count(self) -> int:
         return self.stats["ticks"]
+
+    def blend_progress(self, now_ns: int) -> float | None:
+        """How far the resume blend is at ``now_ns`` (0 = the posture at resume, 1 = the reference),
+        counting only time the robot was not held for late states; None when no blend runs."""
+        if self._blend is None:
+            return None
+        paused = now_ns - self._late_since_ns if self._late_since_ns is not None else 0
+        return min(1.0, max(0.0, (now_ns - paused - self._blend.t0_ns) / 1e9 / self._blend.duration_s))
 
     def counters(self) -> dict[str, int]:
         c = self.fifo.counters
