@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -125,3 +126,24 @@ def test_capsule_profile_builds_capsules():
     assert all(isinstance(o.geometry, coal.Capsule) for o in rm.collision_model.geometryObjects
                if not isinstance(o.geometry, (coal.Box, coal.Sphere, coal.Cylinder)))
     assert all_distances(rm, rm.q_reference).min() > p.collision.safety_margin
+
+
+def test_hand_mimic_finger_joints_from_the_urdf(tmp_path):
+    """``[hands.<side>] mimic = true``: the URDF's joints with <mimic joint=gripper_*> (fixed in
+    talos_reduced.urdf) are listed for the sim; the reduced kinematic model is unchanged."""
+    p = load_profile("talos")
+    right = {m.name: m for m in p.hands["right"].mimic}
+    assert len(right) == 6 and all(m.driver == "gripper_right_joint" for m in right.values())
+    tip = right["gripper_right_fingertip_3_joint"]
+    assert (tip.child, tip.multiplier, tip.offset, tip.axis) == ("gripper_right_fingertip_3_link", -1.0, 0.0, (1.0, 0.0, 0.0))
+    assert right["gripper_right_inner_double_joint"].multiplier == 1.0
+    assert all(m.driver == "gripper_left_joint" for m in p.hands["left"].mimic)
+    rm = build_model(p)
+    assert "gripper_right_fingertip_3_joint" not in list(rm.model.names) and rm.model.nq == len(p.active_joints)  # rigid fingers
+    base = (PROFILES / "talos.toml").read_text()
+    off = load_profile(_write(tmp_path, re.sub(r"mimic = true.*\n", "", base)))
+    assert off.hands["right"].mimic == () and off.hands["left"].mimic == ()
+    with pytest.raises(ProfileError, match="hands.right.mimic must be true or false"):
+        load_profile(_write(tmp_path, base.replace('closed = [-1.0]\nmimic = true\n', 'closed = [-1.0]\nmimic = "yes"\n')))
+    with pytest.raises(ProfileError, match="no joint with <mimic"):
+        load_profile(_write(tmp_path, base.replace('joints = ["gripper_right_joint"]', 'joints = ["head_1_joint"]')))

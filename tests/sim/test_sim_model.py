@@ -38,7 +38,10 @@ def sim(profile):
 def test_joints_and_actuators_follow_the_profile(profile, sim):
     m = sim.model
     assert sim.joints == profile.active_joints
-    assert m.nu == len(profile.active_joints) == m.njnt == m.nv  # legs locked: only active joints remain
+    fingers = [mj.name for h in profile.hands.values() for mj in h.mimic]
+    assert len(fingers) == 12  # Talos: 6 mimic finger joints per gripper (fixed in talos_reduced.urdf)
+    # legs locked: only active joints and the sim-only finger hinges remain; only active joints are actuated
+    assert m.nu == len(profile.active_joints) == m.njnt - len(fingers) == m.nv - len(fingers)
     for name in profile.locked_joints:
         assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name) == -1
     for i, name in enumerate(sim.joints):

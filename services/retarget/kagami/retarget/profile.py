@@ -86,6 +86,25 @@ class HeadJoints:
 
 
 @dataclass(frozen=True)
+class MimicJoint:
+    """A URDF joint with ``<mimic joint=driver multiplier offset>``: q = offset + multiplier * q_driver.
+
+    Only the sim moves it (``[hands.<side>] mimic = true``): retargeting and the servo keep the URDF's
+    kinematics (Talos' ``talos_reduced.urdf`` has its finger joints ``fixed``, mimic tag kept).
+    ``axis`` is in the joint (= child link) frame; ``lower``/``upper`` are the URDF limits (or None).
+    """
+
+    name: str
+    child: str
+    driver: str
+    multiplier: float
+    offset: float
+    axis: tuple[float, float, float]
+    lower: float | None = None
+    upper: float | None = None
+
+
+@dataclass(frozen=True)
 class Hand:
     """One hand's joints and their open/closed values (closure 0 -> open, 1 -> closed)."""
 
@@ -93,6 +112,8 @@ class Hand:
     joints: tuple[str, ...]
     open: tuple[float, ...]
     closed: tuple[float, ...]
+    mimic: tuple[MimicJoint, ...] = ()
+    """Finger joints coupled to :attr:`joints` (sim only, see :class:`MimicJoint`)."""
 
     def at(self, closure: float) -> tuple[float, ...]:
         """Joint values at ``closure`` in [0, 1] (linear between open and closed)."""
@@ -275,6 +296,44 @@ def urdf_joint_limits(urdf: Path) -> dict[str, dict[str, float]]:
     return out
 
 
+def urdf_mimic_joints(urdf: Path) -> tuple[MimicJoint, ...]:
+    """Every URDF joint carrying a ``<mimic>`` tag (fixed or not), in file order."""
+    out = []
+    for joint in ET.parse(urdf).getroot().findall("joint"):
+        mimic = joint.find("mimic")
+        if mimic is None or joint.find("child") is None:
+            continue
+        ax = joint.find("axis")
+        axis = tuple(float(v) for v in (ax.get("xyz", "1 0 0") if ax is not None else "1 0 0").split())
+        lim = joint.find("limit")
+        lower = float(lim.get("lower")) if lim is not None and lim.get("lower") is not None else None
+        upper = float(lim.get("upper")) if lim is not None and lim.get("upper") is not None else None
+        out.append(MimicJoint(name=joint.get("name", ""), child=joint.find("child").get("link", ""),  # type: ignore[union-attr]
+                              driver=mimic.get("joint", ""), multiplier=float(mimic.get("multiplier", "1")),
+                              offset=float(mimic.get("offset", "0")), axis=axis,  # type: ignore[arg-type]
+                              lower=lower, upper=upper))
+    return tuple(out)
+
+
+def _hand_mimic(side: str, h: Mapping[str, Any], joints: tuple[str, ...], urdf: Path,
+                source: Path) -> tuple[MimicJoint, ...]:
+    """``[hands.<side>] mimic = true``: the URDF's mimic joints driven by this hand's joints."""
+    if "mimic" not in h:
+        return ()
+    if not isinstance(h["mimic"], bool):
+        raise ProfileError(f"{source.name}: hands.{side}.mimic must be true or false, got {h['mimic']!r}")
+    if not h["mimic"]:
+        return ()
+    found = tuple(m for m in urdf_mimic_joints(urdf) if m.driver in joints)
+    if not found:
+        raise ProfileError(f"{source.name}: hands.{side}.mimic = true but {urdf.name} has no joint with "
+                           f"<mimic joint=...> naming {', '.join(joints)}")
+    bad = [m.name for m in found if len(m.axis) != 3 or not any(m.axis)]
+    if bad:
+        raise ProfileError(f"{source.name}: hands.{side}: mimic joints without a valid axis: {', '.join(bad)}")
+    return found
+
+
 def _actuator(table: Mapping[str, Any], base: ActuatorParams | None, where: str, source: Path) -> ActuatorParams:
     def num(k: str) -> float:
         if k in table:
@@ -405,6 +464,8 @@ def parse_profile(data: Mapping[str, Any], source: Path, share: Path | None = No
     for side, h in _get(data, "hands", source, dict, {}).items():
         hand = Hand(side, tuple(_get(h, "joints", source, list)), _floats(_get(h, "open", source, list), "open", source),
                     _floats(_get(h, "closed", source, list), "closed", source))
+        hand = Hand(hand.side, hand.joints, hand.open, hand.closed,
+                    _hand_mimic(side, h, hand.joints, urdf_path, source))
         if not (len(hand.joints) == len(hand.open) == len(hand.closed)):
             raise ProfileError(f"{source.name}: hands.{side}: joints, open and closed must have the same length")
         hands[side] = hand

@@ -16,7 +16,13 @@ with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
    retargeting selects them) collide through MuJoCo's broad phase; every other link pair gets an
    ``exclude``; pairs already within the profile's safety margin at the reference posture are
    excluded too (listed in ``dropped_pairs``), as retargeting drops them;
-5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`).
+5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`);
+6. finger linkages: for a hand with ``mimic = true`` in the profile, each URDF joint carrying
+   ``<mimic joint=driver multiplier offset>`` (``fixed`` in Talos' reduced URDF, so retargeting and
+   the servo see rigid fingers) becomes a hinge (URDF axis and limits) coupled to its driver by a
+   joint equality, q = offset + multiplier * q_driver, so closing the gripper closes the fingers.
+   Finger links collide with the scene; among robot links they keep the rigid model's
+   self-collision pairs (their own gripper's links are excluded).
 
 Passive joint properties of the URDF (``<dynamics damping friction>``) belong to the "physical
 joint" of Fig. 4 and are kept unless ``passive=False``.
@@ -224,7 +230,45 @@ def robot_spec(profile: object) -> mujoco.MjSpec:
             locked[joint.name] = 0.0
     for name, value in locked.items():
         _lock_joint(spec, name, value)
+    _add_mimic_joints(spec, profile)
     return spec
+
+
+MIMIC_ARMATURE = 1e-5
+"""kg m^2 on each finger hinge: regularises the light finger links (tens of grams) under the coupling."""
+
+
+def mimic_joints(profile: object) -> tuple[object, ...]:
+    """The profile's sim-only finger joints (:class:`kagami.retarget.profile.MimicJoint`), all hands."""
+    return tuple(m for h in dict(getattr(profile, "hands", {})).values() for m in getattr(h, "mimic", ()))
+
+
+def _add_mimic_joints(spec: mujoco.MjSpec, profile: object) -> None:
+    """A hinge per mimic joint on its child body, held at offset + multiplier * q_driver (equality)."""
+    for m in mimic_joints(profile):
+        body = spec.body(m.child)  # type: ignore[attr-defined]
+        if body is None:
+            raise KeyError(f"mimic joint {m.name!r}: link {m.child!r} is not in the model")  # type: ignore[attr-defined]
+        if spec.joint(m.name) is not None:  # type: ignore[attr-defined]
+            raise ValueError(f"mimic joint {m.name!r} already moves in the URDF")  # type: ignore[attr-defined]
+        if spec.joint(m.driver) is None:  # type: ignore[attr-defined]
+            raise KeyError(f"mimic joint {m.name!r}: driver {m.driver!r} is not an active joint")  # type: ignore[attr-defined]
+        joint = body.add_joint()
+        joint.name = m.name  # type: ignore[attr-defined]
+        joint.type = mujoco.mjtJoint.mjJNT_HINGE
+        joint.axis = list(m.axis)  # type: ignore[attr-defined]
+        joint.pos = [0.0, 0.0, 0.0]
+        joint.armature = MIMIC_ARMATURE
+        if m.lower is not None and m.upper is not None:  # type: ignore[attr-defined]
+            joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            joint.range = [m.lower, m.upper]  # type: ignore[attr-defined]
+        eq = spec.add_equality()
+        eq.name = f"mimic/{m.name}"  # type: ignore[attr-defined]
+        eq.type = mujoco.mjtEq.mjEQ_JOINT
+        eq.objtype = mujoco.mjtObj.mjOBJ_JOINT
+        eq.name1 = m.name  # type: ignore[attr-defined]
+        eq.name2 = m.driver  # type: ignore[attr-defined]
+        eq.data = np.array([m.offset, m.multiplier] + [0.0] * 10)  # type: ignore[attr-defined]
 
 
 # ---------------------------------------------------------------- collision pairs
@@ -233,13 +277,19 @@ def _body_names_with_geoms(spec: mujoco.MjSpec) -> list[str]:
     return [b.name for b in spec.bodies if b.name != "world" and len(b.geoms) > 0]
 
 
-def _rigid_group(model: mujoco.MjModel) -> np.ndarray:
+def _rigid_group(model: mujoco.MjModel, rigid_joints: Iterable[str] = ()) -> np.ndarray:
     """For each body, the id of the nearest ancestor (or itself) that has a joint: bodies with the
-    same group never move relative to each other."""
+    same group never move relative to each other. Joints in ``rigid_joints`` (the sim-only finger
+    joints) count as rigid, so the pairs are those of the profile's kinematic model."""
+    rigid = {model.joint(n).id for n in rigid_joints}
+    moving = np.zeros(model.nbody, dtype=int)
+    for j in range(model.njnt):
+        if j not in rigid:
+            moving[model.jnt_bodyid[j]] += 1
     group = np.zeros(model.nbody, dtype=int)
     for b in range(model.nbody):
         a = b
-        while a != 0 and model.body_jntnum[a] == 0:
+        while a != 0 and moving[a] == 0:
             a = model.body_parentid[a]
         group[b] = a
     return group
@@ -259,7 +309,7 @@ def self_collision_pairs(profile: object, model: mujoco.MjModel, bodies: Iterabl
         return []
     names = [b for b in bodies if not col.links or any(fnmatch.fnmatchcase(b, p) for p in col.links)]
     disabled = srdf_disabled_pairs(profile.srdf_path) if col.use_srdf else set()  # type: ignore[attr-defined]
-    group = _rigid_group(model)
+    group = _rigid_group(model, (m.name for m in mimic_joints(profile)))  # type: ignore[attr-defined]
     ids = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names}
     pairs = []
     for i, a in enumerate(names):

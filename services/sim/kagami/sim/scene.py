@@ -78,8 +78,19 @@ _SHAPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_C
            "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
 
+GRASP_IMPRATIO = 10.0
+"""Frictional-to-normal impedance ratio with elliptic friction cones (MuJoCo's advice for grasping): with
+the default pyramidal cone and ratio 1 the soft contacts let a pinched object creep out of the
+gripper (measured: the ball slips 2.4 cm in 1 s and falls within 2 s; with these, 2 mm in 3 s)."""
+
+
 def add_scene(spec: mujoco.MjSpec, floor_z: float) -> tuple[str, ...]:
-    """Add floor, table, bin and :data:`OBJECTS` to ``spec``; returns the graspable objects' names."""
+    """Add floor, table, bin and :data:`OBJECTS` to ``spec``; returns the graspable objects' names.
+
+    Also sets the contact model for grasping: elliptic friction cones, :data:`GRASP_IMPRATIO`.
+    """
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = GRASP_IMPRATIO
     world = spec.worldbody
     floor_z = floor_z - 0.002
     _geom(world, "floor", mujoco.mjtGeom.mjGEOM_PLANE, (3.0, 3.0, 0.05), (0.0, 0.0, floor_z), (0.8, 0.8, 0.8, 1.0))
