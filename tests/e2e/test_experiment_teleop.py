@@ -27,7 +27,7 @@ from kagami.protocol import HandCommandSpec, NudgeSpec
 from kagami.runtime.dockerstack import Stack, base_image, compose_command, require_engine
 from kagami.runtime.harness import REPO_ROOT, TestBus, shared_data
 
-from .teleop import (CLIP, FACE, FROZEN_NAME, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
+from .teleop import (CLIP, FACE, FROZEN_NAME, HANDS, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
                      joint, perception_args, write_face_video, write_frozen_clip)
 
 pytestmark = [pytest.mark.slow]
@@ -228,16 +228,187 @@ def test_teleop_compose(inputs, kin):
         print("experiment-1 stack timings:", {k: round(v, 1) for k, v in stack.timings.items()})
 
 
+GRASP_PROFILE_EDIT = ('scale = "right_arm"\n\n[[descriptors]]\nname = "left_elbow"',
+                      'scale = "right_arm"\norientation = true\n\n[[descriptors]]\nname = "left_elbow"')
+"""The grasp profile variant: the right hand also holds its reference orientation (gripper pointing
+down, out and forward), so position nudges translate the fingers without turning them."""
+GRASP_RAMP_S = 0.3
+"""Nudge ramp (sync ``--nudge-ramp-s``, its default); 1.0 and 1.5 s were tried for the carry to the
+bin and did not make it reliable (see the xfail)."""
+GRASP_TOL_M = 0.006
+"""How close the pinch point is brought to the ball (the open fingers have ~1.6 cm of play)."""
+BIN_TOL_M = 0.03
+"""How close the held ball is brought over the bin's centre (the bin is 20 cm wide)."""
+BIN_STILL_M = 0.02
+"""Settled over the bin: the right arm, stretched out with the ball, holding its orientation, shakes
+by 10-15 mm (its joint reference by 3-6 mm: the IK near the arm's reach) and never settles to 3 mm."""
+
+
+def _grasp_profile(tmp: Path) -> Path:
+    text = (REPO_ROOT / "services/retarget/kagami/retarget/profiles/talos.toml").read_text()
+    assert GRASP_PROFILE_EDIT[0] in text
+    out = tmp / "talos_grasp.toml"
+    out.write_text(text.replace(GRASP_PROFILE_EDIT[0], GRASP_PROFILE_EDIT[1]))
+    return out
+
+
+class Pincher:
+    """The pinch point (kagami.sim.grasp) of the measured joint state, on the sim's own MuJoCo model."""
+
+    def __init__(self) -> None:
+        import mujoco
+
+        from kagami.retarget.profile import load_profile
+        from kagami.sim.model import build_model as build_sim
+
+        self.mujoco = mujoco
+        self.sim = build_sim(load_profile("talos"), self_collision=False)
+        self.data = mujoco.MjData(self.sim.model)
+
+    def at(self, msg) -> np.ndarray:
+        from kagami.sim.grasp import TALOS_RIGHT, pinch_point
+
+        for name, q in zip(msg.names, msg.q):
+            if name in self.sim.joints:
+                self.data.qpos[self.sim.qpos_adr[self.sim.index(name)]] = q
+        self.mujoco.mj_kinematics(self.sim.model, self.data)
+        return pinch_point(self.sim.model, self.data, TALOS_RIGHT)
+
+
+AXES = (("forward", "back"), ("left", "right"), ("up", "down"))
+
+
+def _object(contacts, name: str) -> np.ndarray:
+    msg = contacts.messages[-1]
+    return np.array(next(o.position for o in msg.objects if o.name == name))
+
+
+def _unsettled(op: Teleop) -> str:
+    """Which hand moves over the last second, in the state and in the reference (mm, peak to peak)."""
+    out = []
+    for what, col in (("state", op.states), ("reference", op.refs)):
+        msgs = col.messages[-200:][::5]
+        pos = {s: np.array([op.kin.hands(m.names, m.q)[s] for m in msgs]) for s in HANDS}
+        out.append(f"{what} " + ", ".join(f"{s} {np.round(np.ptp(p, axis=0) * 1e3, 1)} at {np.round(p[-1], 3)}"
+                                          for s, p in pos.items()))
+    return "; ".join(out)
+
+
+def _bring(op: Teleop, pincher: Pincher, target, log: list, tries: int = 4, ball=None, tol: float = GRASP_TOL_M,
+           still_m: float = 0.003) -> np.ndarray:
+    """Nudge the right hand until the settled pinch point (hands within ``still_m`` over 1 s) is
+    within ``tol`` of ``target()``."""
+    for _ in range(tries):
+        try:
+            op.settle(time.monotonic_ns(), still_m=still_m)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; {_unsettled(op)}; steps so far (mm) {log}") from None
+        here = np.mean([pincher.at(m) for m in op.states.messages[-50:]], axis=0)
+        err = np.asarray(target()) - here
+        log.append(np.round(err * 1e3, 1).tolist())
+        if ball is not None:
+            log.append({"ball_from_pinch_mm": np.round((ball() - here) * 1e3, 1).tolist()})
+        if np.linalg.norm(err) < tol:
+            return err
+        for k, (pos, neg) in enumerate(AXES):
+            mm = int(round(abs(err[k]) * 1e3))
+            if mm >= 2:
+                cmd = op.say(f"move right hand {pos if err[k] > 0 else neg} {mm} mm")
+                assert isinstance(cmd.command, NudgeSpec), cmd
+        time.sleep(0.5)
+    op.settle(time.monotonic_ns(), still_m=still_m)
+    here = np.mean([pincher.at(m) for m in op.states.messages[-50:]], axis=0)
+    return np.asarray(target()) - here
+
+
+def _grasp_and_lift(start_service, inputs, tmp_path, bus) -> tuple[Teleop, Pincher, object, dict]:
+    """The scene stack; the operator brings the pinch point 10 cm over the ball, then onto it (nudges
+    sized from the ball's pose in sim/contacts), says "close right hand", then "move right hand up
+    25 cm". Asserts the pinch and the lift; returns what was measured."""
+    from kagami.protocol import ContactReport
+    from kagami.sim.scene import OBJECTS
+
+    clips = inputs["clips"]
+    kin = Kinematics("talos")
+    procs = [start_service("sim", "--scene", "true", wait=False), start_service("servo", *SERVO, wait=False),
+             start_service("retarget", "--profile", str(_grasp_profile(tmp_path)), wait=False),
+             start_service("sync", "--max-nudge-offset-m", "0.9", "--nudge-ramp-s", str(GRASP_RAMP_S), wait=False),
+             start_service("speech", "--max-nudge-m", "0.3", wait=False),
+             start_service("perception", *perception_args(str(clips / FROZEN_NAME), str(clips),
+                                                          str(clips / VIDEO_NAME)), wait=False)]
+    op = Teleop(bus, kin)
+    contacts = bus.collect("sim/contacts", ContactReport)
+    pincher = Pincher()
+    for p in procs:
+        p.wait_alive(90)
+    t_start = time.monotonic()
+    op.status.wait_for(lambda m: m.mode == "tracking", timeout=90)
+    contacts.wait_count(5, timeout=30)
+    ball0 = _object(contacts, "ball")
+    out: dict = {"table_top": float(ball0[2] - next(o.size[0] for o in OBJECTS if o.name == "ball")), "log": []}
+    above = _bring(op, pincher, lambda: _object(contacts, "ball") + [0.0, 0.0, 0.10], out["log"])
+    at = _bring(op, pincher, lambda: _object(contacts, "ball"), out["log"])
+    pushed = float(np.linalg.norm(_object(contacts, "ball") - ball0))
+    right_g = kin.robot.profile.hands["right"].joints[0]
+    cmd = op.say("close right hand")
+    assert cmd.command == HandCommandSpec(side="right", action="close"), cmd
+    time.sleep(3.0)
+    q_grip = joint(op.states.messages[-1], right_g)
+    grip = {c.body: float(np.linalg.norm(c.force)) for c in contacts.messages[-1].contacts if c.other == "ball"}
+    before = _object(contacts, "ball")
+    cmd = op.say("move right hand up 25 cm")  # the ball's bottom then clears the bin's walls (12 cm) by 9 cm
+    assert isinstance(cmd.command, NudgeSpec), cmd
+    time.sleep(1.0)
+    op.settle(time.monotonic_ns())
+    lift = float(_object(contacts, "ball")[2] - before[2])
+    out.update(above_err_mm=np.round(above * 1e3, 1).tolist(), at_err_mm=np.round(at * 1e3, 1).tolist(),
+               ball_pushed_mm=pushed * 1e3, gripper_rad=q_grip, grip_n={k: round(v, 1) for k, v in grip.items()},
+               lift_mm=lift * 1e3, grasp_s=time.monotonic() - t_start)
+    print("\nGRASP", {k: v for k, v in out.items() if k != "log"}, "steps (mm)", out["log"], flush=True)
+    assert np.linalg.norm(at) < GRASP_TOL_M, f"the pinch point did not reach the ball: {np.round(at * 1e3, 1)} mm"
+    assert pushed < 0.01, f"the open fingers pushed the ball {pushed * 1e3:.0f} mm"
+    assert -0.8 < q_grip < -0.2, f"the gripper was not stopped by the ball: {q_grip:.3f} rad"
+    opposed = {"gripper_right_fingertip_3_link", "gripper_right_inner_single_link"}
+    assert set(grip) & opposed and set(grip) - opposed, f"the fingers do not pinch the ball: {grip}"
+    assert sum(grip.values()) > 5.0, f"grip {grip} N"
+    assert lift > 0.15, f"the ball rose {lift * 1e3:.0f} mm with the hand (25 cm)"
+    return op, pincher, contacts, out
+
+
+def test_teleop_scene_grasp_and_lift(bus, start_service, inputs, tmp_path):
+    """Experiment 1 with the scene, up to the lift: typed commands bring the open gripper onto the
+    ball, close it on the ball and lift it 25 cm (ball pose: ContactReport.objects)."""
+    _grasp_and_lift(start_service, inputs, tmp_path, bus)
+
+
 @pytest.mark.xfail(run=False, strict=True, reason=(
-    "not automated yet: the sim's grippers cannot hold anything. In talos_reduced.urdf only "
-    "gripper_<side>_motor_double_link turns with gripper_<side>_joint; the inner links and all three "
-    "fingertips are fixed to the gripper base, so closing the hand (measured: the joint reaches -1.0 rad) "
-    "moves no finger (MuJoCo fingertip displacement 0.000 m). The approach itself was scripted and works "
-    "(--scene true, a still CMU frame, nudges sized from the object's pose in sim/contacts, sync "
-    "--max-nudge-offset-m 0.8, a profile variant holding the hand's reference orientation: fingertip "
-    "centre within 1.5 cm of the ball without touching it); the grasp needs the sim to model the "
-    "finger linkage (the full Talos URDF's mimic joints, or a parallel-jaw proxy)."))
-def test_teleop_scene_grasp_into_bin():
-    """Experiment 1 with the scene: grasp an object, drop it in the bin, assert its final position
-    (ContactReport.objects) inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF)."""
-    raise AssertionError("not written")
+    "not reliable yet: the carry to the bin. Approach, pinch and lift pass every time "
+    "(test_teleop_scene_grasp_and_lift; 14 of 14 runs); then the 25 cm move over the bin (pinch point "
+    "to the bin centre, 10 cm over its walls) leaves the right arm, stretched out and holding its "
+    "orientation, shaking by 10-15 mm (its joint reference by 3-6 mm: the IK near the arm's reach), "
+    "the servo floats on false contacts (up to 196 resumes in one run) and the ball slips out of the "
+    "1 N·m gripper (19-31 mm from the pinch point when it stayed): of 6 runs with the final checks, 2 "
+    "passed, 2 dropped the ball before 'open right hand' (it landed in the bin anyway), 2 never "
+    "settled over the bin. See tests/e2e/README.md."))
+def test_teleop_scene_grasp_into_bin(bus, start_service, inputs, tmp_path):
+    """Experiment 1 with the scene: grasp the ball, carry it over the bin, "open right hand"; the ball
+    (ContactReport.objects) ends inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF)."""
+    from kagami.sim.scene import BIN_CENTER, BIN_HALF
+
+    op, pincher, contacts, out = _grasp_and_lift(start_service, inputs, tmp_path, bus)
+    top = out["table_top"] + 2 * BIN_HALF[2]
+    over = _bring(op, pincher, lambda: [BIN_CENTER[0], BIN_CENTER[1], top + 0.10], out["log"],
+                  ball=lambda: _object(contacts, "ball"), tol=BIN_TOL_M, still_m=BIN_STILL_M)
+    carried = _object(contacts, "ball")
+    in_hand = float(np.linalg.norm(carried - np.mean([pincher.at(m) for m in op.states.messages[-20:]], axis=0)))
+    cmd = op.say("open right hand")
+    assert cmd.command == HandCommandSpec(side="right", action="open"), cmd
+    time.sleep(3.0)
+    final = _object(contacts, "ball")
+    inside = (abs(final[0] - BIN_CENTER[0]) < BIN_HALF[0] and abs(final[1] - BIN_CENTER[1]) < BIN_HALF[1]
+              and out["table_top"] < final[2] < top)
+    print(f"GRASP into bin: over bin {np.round(over * 1e3, 1)} mm, carried {np.round(carried, 3)} "
+          f"({in_hand * 1e3:.0f} mm from the pinch point), final {np.round(final, 3)}, inside {inside}, "
+          f"resumes {op.resumes}, steps (mm) {out['log']}")
+    assert carried[2] > top and in_hand < 0.04, f"the ball was not carried over the bin: {np.round(carried, 3)}"
+    assert inside, f"the ball ended at {np.round(final, 3)}, not inside the bin"
