@@ -147,3 +147,18 @@ def test_hand_mimic_finger_joints_from_the_urdf(tmp_path):
         load_profile(_write(tmp_path, base.replace('closed = [-1.0]\nmimic = true\n', 'closed = [-1.0]\nmimic = "yes"\n')))
     with pytest.raises(ProfileError, match="no joint with <mimic"):
         load_profile(_write(tmp_path, base.replace('joints = ["gripper_right_joint"]', 'joints = ["head_1_joint"]')))
+
+
+@pytest.mark.parametrize("table,key", [("hands.right", "mimc"), ("collision", "safety_marign"), ("head", "pann")])
+def test_a_misspelt_key_is_an_error_not_a_silent_default(tmp_path, table, key):
+    import tomllib
+
+    from kagami.retarget.profile import ProfileError, load_profile, parse_profile
+    src = load_profile("talos").source
+    data = tomllib.loads(src.read_text())
+    node = data
+    for part in table.split("."):
+        node = node[part]
+    node[key] = True
+    with pytest.raises(ProfileError, match=key):
+        parse_profile(data, src)

@@ -315,6 +315,14 @@ def urdf_mimic_joints(urdf: Path) -> tuple[MimicJoint, ...]:
     return tuple(out)
 
 
+def _known(table: Mapping[str, Any], allowed: set[str], where: str, source: Path) -> None:
+    """A typo in a key must not silently switch a setting off: unknown keys are an error."""
+    unknown = set(table) - allowed
+    if unknown:
+        raise ProfileError(f"{source.name}: unknown key(s) in {where}: {', '.join(sorted(unknown))} "
+                           f"(known: {', '.join(sorted(allowed))})")
+
+
 def _hand_mimic(side: str, h: Mapping[str, Any], joints: tuple[str, ...], urdf: Path,
                 source: Path) -> tuple[MimicJoint, ...]:
     """``[hands.<side>] mimic = true``: the URDF's mimic joints driven by this hand's joints."""
@@ -461,7 +469,9 @@ def parse_profile(data: Mapping[str, Any], source: Path, share: Path | None = No
                       pan_sign=_get(head_raw, "pan_sign", source, float, 1.0),
                       tilt_sign=_get(head_raw, "tilt_sign", source, float, 1.0))
     hands = {}
+    _known(head_raw, {"pan", "tilt", "pan_sign", "tilt_sign"}, "[head]", source)
     for side, h in _get(data, "hands", source, dict, {}).items():
+        _known(h, {"joints", "open", "closed", "mimic"}, f"[hands.{side}]", source)
         hand = Hand(side, tuple(_get(h, "joints", source, list)), _floats(_get(h, "open", source, list), "open", source),
                     _floats(_get(h, "closed", source, list), "closed", source))
         hand = Hand(hand.side, hand.joints, hand.open, hand.closed,
@@ -476,6 +486,8 @@ def parse_profile(data: Mapping[str, Any], source: Path, share: Path | None = No
     scaling = _scaling(_get(data, "scaling", source, dict), source)
     descriptors = _descriptors(_get(data, "descriptors", source, list), source, scaling.groups)
     col = _get(data, "collision", source, dict, {})
+    _known(col, {"enabled", "geometry", "safety_margin", "activation_distance", "use_srdf", "disabled_pairs", "links"},
+           "[collision]", source)
     collision = CollisionSettings(
         enabled=_get(col, "enabled", source, bool, True), geometry=_get(col, "geometry", source, str, "hull"),
         safety_margin=_get(col, "safety_margin", source, float, 0.01),
