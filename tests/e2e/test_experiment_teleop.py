@@ -234,14 +234,21 @@ GRASP_PROFILE_EDIT = ('scale = "right_arm"\n\n[[descriptors]]\nname = "left_elbo
 down, out and forward), so position nudges translate the fingers without turning them."""
 GRASP_RAMP_S = 0.3
 """Nudge ramp (sync ``--nudge-ramp-s``, its default); 1.0 and 1.5 s were tried for the carry to the
-bin and did not make it reliable (see the xfail)."""
+bin at its earlier place and did not make it reliable (see BIN_STEP_MM and kagami.sim.scene.BIN_CENTER)."""
+SWEEP_M = 0.25
+"""Height of the pinch point over the ball while the hand is first brought across (over the bin's
+12 cm walls with room to spare: the fingers reach about 3 cm below the pinch point)."""
 GRASP_TOL_M = 0.006
 """How close the pinch point is brought to the ball (the open fingers have ~1.6 cm of play)."""
 BIN_TOL_M = 0.03
 """How close the held ball is brought over the bin's centre (the bin is 20 cm wide)."""
+BIN_STEP_MM = 50
+"""The carry to the bin in nudges of at most 5 cm per axis (settled in between), as an operator
+carrying a held object would: one 16 cm nudge over the 0.3 s ramp saturated the torso (78 N·m) and
+shook the ball out (see tests/e2e/README.md)."""
 BIN_STILL_M = 0.02
-"""Settled over the bin: the right arm, stretched out with the ball, holding its orientation, shakes
-by 10-15 mm (its joint reference by 3-6 mm: the IK near the arm's reach) and never settles to 3 mm."""
+"""Settled over the bin: the right arm with the ball, holding its orientation, still moves there (measured
+4-11 mm peak to peak, the elbow 30-50 mrad with its reference still, 0.1 rad from its limit)."""
 
 
 def _grasp_profile(tmp: Path) -> Path:
@@ -295,9 +302,9 @@ def _unsettled(op: Teleop) -> str:
 
 
 def _bring(op: Teleop, pincher: Pincher, target, log: list, tries: int = 4, ball=None, tol: float = GRASP_TOL_M,
-           still_m: float = 0.003) -> np.ndarray:
+           still_m: float = 0.003, step_mm: int = 1000) -> np.ndarray:
     """Nudge the right hand until the settled pinch point (hands within ``still_m`` over 1 s) is
-    within ``tol`` of ``target()``."""
+    within ``tol`` of ``target()``; each nudge at most ``step_mm`` per axis."""
     for _ in range(tries):
         try:
             op.settle(time.monotonic_ns(), still_m=still_m)
@@ -311,7 +318,7 @@ def _bring(op: Teleop, pincher: Pincher, target, log: list, tries: int = 4, ball
         if np.linalg.norm(err) < tol:
             return err
         for k, (pos, neg) in enumerate(AXES):
-            mm = int(round(abs(err[k]) * 1e3))
+            mm = min(int(round(abs(err[k]) * 1e3)), step_mm)
             if mm >= 2:
                 cmd = op.say(f"move right hand {pos if err[k] > 0 else neg} {mm} mm")
                 assert isinstance(cmd.command, NudgeSpec), cmd
@@ -346,6 +353,9 @@ def _grasp_and_lift(start_service, inputs, tmp_path, bus) -> tuple[Teleop, Pinch
     contacts.wait_count(5, timeout=30)
     ball0 = _object(contacts, "ball")
     out: dict = {"table_top": float(ball0[2] - next(o.size[0] for o in OBJECTS if o.name == "ball")), "log": []}
+    # first across at the lift's height (the hand starts out to the right, over the bin: sweeping down
+    # and across at once, the fingertips brushed the bin's wall), then down to 10 cm over the ball
+    _bring(op, pincher, lambda: _object(contacts, "ball") + [0.0, 0.0, SWEEP_M], out["log"], tries=2)
     above = _bring(op, pincher, lambda: _object(contacts, "ball") + [0.0, 0.0, 0.10], out["log"])
     at = _bring(op, pincher, lambda: _object(contacts, "ball"), out["log"])
     pushed = float(np.linalg.norm(_object(contacts, "ball") - ball0))
@@ -381,34 +391,32 @@ def test_teleop_scene_grasp_and_lift(bus, start_service, inputs, tmp_path):
     _grasp_and_lift(start_service, inputs, tmp_path, bus)
 
 
-@pytest.mark.xfail(run=False, strict=True, reason=(
-    "not reliable yet: the carry to the bin. Approach, pinch and lift pass every time "
-    "(test_teleop_scene_grasp_and_lift; 14 of 14 runs); then the 25 cm move over the bin (pinch point "
-    "to the bin centre, 10 cm over its walls) leaves the right arm, stretched out and holding its "
-    "orientation, shaking by 10-15 mm (its joint reference by 3-6 mm: the IK near the arm's reach), "
-    "the servo floats on false contacts (up to 196 resumes in one run) and the ball slips out of the "
-    "1 N·m gripper (19-31 mm from the pinch point when it stayed): of 6 runs with the final checks, 2 "
-    "passed, 2 dropped the ball before 'open right hand' (it landed in the bin anyway), 2 never "
-    "settled over the bin. See tests/e2e/README.md."))
 def test_teleop_scene_grasp_into_bin(bus, start_service, inputs, tmp_path):
     """Experiment 1 with the scene: grasp the ball, carry it over the bin, "open right hand"; the ball
-    (ContactReport.objects) ends inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF)."""
+    (ContactReport.objects) ends inside the bin's volume (kagami.sim.scene BIN_CENTER / BIN_HALF).
+    The torso's peak torque over the carry is printed: at the earlier bin place, 9 cm further out, it
+    stayed saturated and the arm shook the ball out (see BIN_CENTER)."""
     from kagami.sim.scene import BIN_CENTER, BIN_HALF
 
     op, pincher, contacts, out = _grasp_and_lift(start_service, inputs, tmp_path, bus)
+    t_carry, n_states = time.monotonic(), len(op.states.messages)
     top = out["table_top"] + 2 * BIN_HALF[2]
     over = _bring(op, pincher, lambda: [BIN_CENTER[0], BIN_CENTER[1], top + 0.10], out["log"],
-                  ball=lambda: _object(contacts, "ball"), tol=BIN_TOL_M, still_m=BIN_STILL_M)
+                  ball=lambda: _object(contacts, "ball"), tol=BIN_TOL_M, still_m=BIN_STILL_M, tries=8,
+                  step_mm=BIN_STEP_MM)
     carried = _object(contacts, "ball")
     in_hand = float(np.linalg.norm(carried - np.mean([pincher.at(m) for m in op.states.messages[-20:]], axis=0)))
     cmd = op.say("open right hand")
     assert cmd.command == HandCommandSpec(side="right", action="open"), cmd
     time.sleep(3.0)
     final = _object(contacts, "ball")
+    carry = op.states.messages[n_states:]
+    torso_tau = max(abs(m.tau[m.names.index("torso_2_joint")]) for m in carry)
     inside = (abs(final[0] - BIN_CENTER[0]) < BIN_HALF[0] and abs(final[1] - BIN_CENTER[1]) < BIN_HALF[1]
               and out["table_top"] < final[2] < top)
     print(f"GRASP into bin: over bin {np.round(over * 1e3, 1)} mm, carried {np.round(carried, 3)} "
           f"({in_hand * 1e3:.0f} mm from the pinch point), final {np.round(final, 3)}, inside {inside}, "
-          f"resumes {op.resumes}, steps (mm) {out['log']}")
+          f"resumes {op.resumes}, carry {time.monotonic() - t_carry:.1f} s, torso_2 peak {torso_tau:.0f} N·m, "
+          f"steps (mm) {out['log']}")
     assert carried[2] > top and in_hand < 0.04, f"the ball was not carried over the bin: {np.round(carried, 3)}"
     assert inside, f"the ball ended at {np.round(final, 3)}, not inside the bin"

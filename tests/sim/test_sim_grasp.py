@@ -141,3 +141,23 @@ def test_fingers_pinch_and_lift_the_ball_then_drop_it_when_opened(sim):
     assert lift_ball > 0.7 * lift_hand  # measured 62 mm
     assert slip_lift < 0.025 and sum(carried.values()) > 5.0  # measured 12 mm, 21 N
     assert dropped > 0.1  # opened: nothing holds it any more (it falls to the table or floor)
+
+
+def test_scene_bin_stands_on_the_table_clear_of_the_objects(sim):
+    """The bin (moved within the arm's reach, kagami.sim.scene.BIN_CENTER) stands on the table top and
+    leaves every graspable object at least 4 cm of room (the open gripper around the ball)."""
+    from kagami.sim.scene import BIN_CENTER, BIN_HALF, TABLE_CENTER, TABLE_HALF
+
+    model = sim.model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert all(abs(BIN_CENTER[k] - TABLE_CENTER[k]) + BIN_HALF[k] < TABLE_HALF[k] for k in (0, 1))
+    bins = [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith("bin/")]
+    objs = [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith("obj/")]
+    assert len(bins) == 5 and len(objs) == 3
+    top = model.geom("table/top").id
+    assert mujoco.mj_geomDistance(model, data, bins[0], top, 0.01, None) == pytest.approx(0.0, abs=1e-4)
+    for o in objs:
+        for b in bins:
+            gap = mujoco.mj_geomDistance(model, data, o, b, 1.0, None)
+            assert gap > 0.04, f"{model.geom(o).name} is {gap * 1e3:.0f} mm from {model.geom(b).name}"

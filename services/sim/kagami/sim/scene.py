@@ -39,7 +39,12 @@ OBJECTS: tuple[Graspable, ...] = (
 
 TABLE_CENTER = (0.45, 0.0)
 TABLE_HALF = (0.20, 0.55, 0.02)
-BIN_CENTER = (0.42, -0.42)
+BIN_CENTER = (0.42, -0.33)
+"""Within the right arm's reach with the gripper held pointing down (the paper's scene has the bin within
+reach): its near wall 5 cm from the ball. At (0.42, -0.42) the retarget reached the bin only by pitching
+the torso forward by 0.4 rad (its wrist joints 5 and 6 already at their limits holding the orientation), which
+needs more than the torso's 78 N·m: saturated, the servo's computed torque oscillated (joints 0.2-0.5 rad
+off their steady reference) and shook the ball out (measured, tests/e2e/README.md)."""
 BIN_HALF = (0.10, 0.10, 0.06)
 BIN_WALL = 0.005
 
