@@ -23,7 +23,7 @@ import numpy as np
 
 from kagami.protocol import (BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, ServiceHealth,
                              TaskFrame)
-from kagami.runtime.harness import ServiceProcess, TestBus, cpu_seconds
+from kagami.runtime.harness import CpuMeter, TestBus, running_stack
 
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ()), ("servo", ()), ("retarget", ()), ("sync", ()), ("perception", ("--body", "synthetic")),
@@ -67,23 +67,19 @@ def main() -> int:
     servo_health: list[ServiceHealth] = []
     bus.node.subscribe("health/servo", ServiceHealth, servo_health.append)
 
-    procs = [ServiceProcess(bus, name, extra) for name, extra in STACK]
     try:
-        for p in procs:
-            p.wait_alive(90)
-        time.sleep(3.0)  # links up, servo in tracking, FIFOs primed
-        cpu0 = {p.service: cpu_seconds(p.proc.pid) for p in procs}
-        fifo0 = dict(servo_health[-1].counters) if servo_health else {}
-        t0 = time.monotonic()
-        measuring.set()
-        time.sleep(args.seconds)
-        measuring.clear()
-        elapsed = time.monotonic() - t0
-        cpu = {p.service: (cpu_seconds(p.proc.pid) - cpu0[p.service]) / elapsed * 100 for p in procs}
-        fifo1 = dict(servo_health[-1].counters) if servo_health else {}
+        with running_stack(bus, STACK) as procs:
+            time.sleep(3.0)  # links up, servo in tracking, FIFOs primed
+            meter = CpuMeter(procs)
+            fifo0 = dict(servo_health[-1].counters) if servo_health else {}
+            t0 = time.monotonic()
+            measuring.set()
+            time.sleep(args.seconds)
+            measuring.clear()
+            elapsed = time.monotonic() - t0
+            cpu = meter.percent()
+            fifo1 = dict(servo_health[-1].counters) if servo_health else {}
     finally:
-        for p in procs:
-            p.stop()
         bus.close()
 
     with lock:

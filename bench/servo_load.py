@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from kagami.protocol import JointState, ServiceHealth, ServoStatus
-from kagami.runtime.harness import ServiceProcess, TestBus
+from kagami.runtime.harness import TestBus, running_stack
 
 
 def main() -> int:
@@ -65,25 +65,21 @@ def main() -> int:
     gesture = ("--gesture", args.gesture) if args.gesture else ()
     stack = (("sim", ()), ("servo", ("--ref-timeout-s", "0.5")), ("retarget", ()), ("sync", ()),
              ("perception", ("--body", "synthetic", *gesture)))
-    procs = [ServiceProcess(bus, name, extra) for name, extra in stack]
     busy: list[subprocess.Popen] = []
     try:
-        for p in procs:
-            p.wait_alive(90)
-        time.sleep(4.0)  # tracking, the operator's posture reached
-        with lock:
-            c0 = health[-1] if health else {}
-        busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
-        measuring.set()
-        time.sleep(args.seconds)
-        measuring.clear()
-        time.sleep(1.2)  # the next health report
+        with running_stack(bus, stack):
+            time.sleep(4.0)  # tracking, the operator's posture reached
+            with lock:
+                c0 = health[-1] if health else {}
+            busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
+            measuring.set()
+            time.sleep(args.seconds)
+            measuring.clear()
+            time.sleep(1.2)  # the next health report
     finally:
         for b in busy:
             b.kill()
             b.wait()
-        for p in procs:
-            p.stop()
         bus.close()
 
     with lock:

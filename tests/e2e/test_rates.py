@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from kagami.protocol import BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, TaskFrame
-from kagami.runtime.harness import cpu_seconds
+from kagami.runtime.harness import CpuMeter
 
 pytestmark = [pytest.mark.slow]
 
@@ -56,13 +56,13 @@ def test_stream_rates_over_a_minute(bus, start_service, artifacts_dir):
         bus.node.subscribe(key, msg_type, recorder(key))
     procs = [start_service(name, *args, timeout=90) for name, args in STACK]
     time.sleep(3.0)  # links up, FIFOs primed
-    cpu0 = {p.service: cpu_seconds(p.proc.pid) for p in procs}
+    meter = CpuMeter(procs)
     t0 = time.monotonic()
     measuring.set()
     time.sleep(WINDOW_S)
     measuring.clear()
     elapsed = time.monotonic() - t0
-    cpu = {p.service: (cpu_seconds(p.proc.pid) - cpu0[p.service]) / elapsed * 100 for p in procs}
+    cpu = meter.percent()
     for p in procs:
         assert p.proc.poll() is None, f"{p.service} exited during the run:\n{p.output()[-3000:]}"
 

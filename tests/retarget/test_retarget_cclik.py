@@ -89,13 +89,19 @@ def test_weights_slow_a_joint_approaching_its_limit(talos):
     assert near and far_w and max(near) > 2.0 * np.median(far_w)
 
 
+def crossing_targets(s: CCLIK, *, ahead: float, up: float, half_width: float) -> dict[str, Target]:
+    """Still hand targets that make the arms cross: each wrist ``half_width`` past the centre on the
+    other side, the centre ``ahead`` and ``up`` from the wrists' midpoint at the start posture."""
+    p0 = s.positions()
+    centre = 0.5 * (p0["left_wrist"] + p0["right_wrist"]) + np.array([ahead, 0.0, up])
+    return {"left_wrist": still(centre + np.array([0.0, -half_width, 0.0])),
+            "right_wrist": still(centre + np.array([0.0, half_width, 0.0]))}
+
+
 def test_crossing_arm_targets_keep_the_safety_margin(talos):
     s = CCLIK(talos)
     margin = talos.profile.collision.safety_margin
-    p0 = s.positions()
-    centre = 0.5 * (p0["left_wrist"] + p0["right_wrist"]) + np.array([0.25, 0.0, 0.25])
-    targets = {"left_wrist": still(centre + np.array([0.0, -0.15, 0.0])),
-               "right_wrist": still(centre + np.array([0.0, 0.15, 0.0]))}
+    targets = crossing_targets(s, ahead=0.25, up=0.25, half_width=0.15)
     worst = np.inf
     for k in range(900):
         r = s.step(targets, DT)
@@ -246,10 +252,7 @@ def test_guard_alone_prevents_penetration_and_counts(talos):
     from dataclasses import replace
     s = CCLIK(talos, gains=replace(talos.profile.gains, rho=1e-12))
     margin = talos.profile.collision.safety_margin
-    p0 = s.positions()
-    centre = 0.5 * (p0["left_wrist"] + p0["right_wrist"]) + np.array([0.3, 0.0, 0.2])
-    targets = {"left_wrist": still(centre + np.array([0.0, -0.2, 0.0])),
-               "right_wrist": still(centre + np.array([0.0, 0.2, 0.0]))}
+    targets = crossing_targets(s, ahead=0.3, up=0.2, half_width=0.2)
     worst = np.inf
     acts = 0
     for k in range(500):

@@ -17,7 +17,8 @@ import tempfile
 import threading
 import time
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Generic, TypeVar
 
@@ -208,3 +209,32 @@ class ServiceProcess:
     def kill(self) -> None:
         self.signal(signal.SIGKILL)
         self.proc.wait(5)
+
+
+class CpuMeter:
+    """CPU use of service processes over a window, % of one core: started at construction."""
+
+    def __init__(self, procs: Sequence[ServiceProcess]) -> None:
+        self.procs = list(procs)
+        self.t0 = time.monotonic()
+        self.cpu0 = {p.service: cpu_seconds(p.proc.pid) for p in self.procs}
+
+    def percent(self) -> dict[str, float]:
+        elapsed = time.monotonic() - self.t0
+        return {p.service: (cpu_seconds(p.proc.pid) - self.cpu0[p.service]) / elapsed * 100 for p in self.procs}
+
+
+@contextmanager
+def running_stack(bus: TestBus, stack: Sequence[tuple[str, Sequence[str]]],
+                  timeout: float = 90.0) -> Iterator[list[ServiceProcess]]:
+    """Start ``(service, args)`` processes on ``bus``, wait until each is alive, yield them, and
+    always stop every one (benchmarks; tests use the ``start_service`` fixture)."""
+    procs = [ServiceProcess(bus, name, extra) for name, extra in stack]
+    try:
+        for p in procs:
+            p.wait_alive(timeout)
+        yield procs
+    finally:
+        for p in procs:
+            p.stop()
+

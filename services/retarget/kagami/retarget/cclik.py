@@ -43,6 +43,14 @@ from .collision import EMPTY, NearPairs, PairDistance, SelfCollision
 from .model import RobotModel
 from .profile import Gains
 
+# x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0): numpy's
+# LAPACK gufunc directly (``np.linalg.solve`` wraps it in ~4 µs of checks and an ``errstate`` per call, a
+# tenth of a CCLIK step); numpy's public solve if a numpy release moves the gufunc
+try:
+    from numpy.linalg._umath_linalg import solve1 as _solve
+except ImportError:  # pragma: no cover - other numpy layouts
+    _solve = np.linalg.solve
+
 
 @dataclass(frozen=True, eq=False)
 class Target:
@@ -277,13 +285,15 @@ class CCLIK:
             for name, value in head.items():
                 q_new[self.robot.idx_q(name)] = value
         unclamped = q_new.copy()
-        q_new = np.minimum(np.maximum(q_new, np.minimum(self.lo_clamp, self.q)), np.maximum(self.hi_clamp, self.q))
+        # limits band: position_margin inside the limits, or out to q where q already is outside (never pushed)
+        band = (np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q))
+        q_new = np.minimum(np.maximum(q_new, band[0]), band[1])
         clamped = int(np.count_nonzero(q_new != unclamped))
         self.counters.limit_clamps += clamped
 
         guard_acted = False
         if self.profile.collision.enabled and self.collision.n_pairs:
-            q_new, guard_acted = self._guard(q_new, near, dd)
+            q_new, guard_acted = self._guard(q_new, near, dd, band)
             if guard_acted:
                 self.counters.collision_guard_acts += 1
 
@@ -330,7 +340,8 @@ class CCLIK:
         self.exact_at_q = found
         self.covered = True
 
-    def _guard(self, q_new: np.ndarray, near: NearPairs, dd: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _guard(self, q_new: np.ndarray, near: NearPairs, dd: np.ndarray,
+               band: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, bool]:
         margin = self.profile.collision.safety_margin
         floor = np.full(self.collision.n_pairs, margin)  # per pair: min(margin, current distance)
         floor[near.pairs] = np.minimum(margin, near.distance)
@@ -342,7 +353,7 @@ class CCLIK:
         #    gradient (Eq. 10 at the current q) over the joints free to move that way (Newton steps
         #    on the exact distance at the candidate); joints at a limit cannot help
         row = {int(k): i for i, k in enumerate(near.pairs)}
-        lo_band, hi_band = np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q)
+        lo_band, hi_band = band
         candidate = q_new
         for _ in range(3):
             ik_step = candidate[self.ik] - self.q[self.ik]
@@ -378,20 +389,6 @@ class CCLIK:
         self.exact_at_q = EMPTY
         self.covered = False
         return self.q.copy(), True
-
-
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0).
-
-    numpy's LAPACK gufunc directly: ``np.linalg.solve`` wraps it in ~4 µs of checks and an
-    ``errstate`` per call, a tenth of a CCLIK step; falls back to it if numpy moves the gufunc."""
-    return _SOLVE(a, b)
-
-
-try:
-    from numpy.linalg._umath_linalg import solve1 as _SOLVE
-except ImportError:  # pragma: no cover - other numpy layouts
-    _SOLVE = np.linalg.solve
 
 
 def _take(near: NearPairs, idx: np.ndarray) -> NearPairs:

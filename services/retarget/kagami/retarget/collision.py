@@ -56,10 +56,6 @@ class NearPairs:
     def nearest(self) -> PairDistance | None:
         return self.item(int(np.argmin(self.distance))) if len(self) else None
 
-    def floor(self, margin: float) -> dict[int, float]:
-        """pair -> min(margin, distance): what the guard must not go below."""
-        return {int(k): min(margin, float(d)) for k, d in zip(self.pairs, self.distance)}
-
 
 EMPTY = NearPairs(np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
 
@@ -100,7 +96,9 @@ class SelfCollision:
         for i in range(len(self.geom.collisionPairs)):
             req = self.gdata.distanceRequests[i]
             req.enable_signed_distance = True
-            req.gjk_variant = coal.GJKVariant.NesterovAcceleration  # ~2x fewer GJK iterations on these hulls
+            # Nesterov-accelerated GJK: measured -45 % on one set of pairs, no change on another; same
+            # distances to 1 µm
+            req.gjk_variant = coal.GJKVariant.NesterovAcceleration
         self.columns = np.asarray(columns, dtype=int)
         objs = self.geom.geometryObjects
         spheres = [bounding_sphere(o) for o in objs]
@@ -137,8 +135,7 @@ class SelfCollision:
             below = float(self.radii[g])  # |that point -> farthest point of g|
             while k > 0:
                 jm = m.joints[k]
-                prismatic = jm.shortname().startswith("JointModelP")
-                reach[g, jm.idx_v:jm.idx_v + jm.nv] = 1.0 if prismatic else _axis_distance(jm, offset) + below
+                reach[g, jm.idx_v:jm.idx_v + jm.nv] = _joint_reach(jm, offset, below)
                 below += float(np.linalg.norm(offset))
                 offset = np.asarray(m.jointPlacements[k].translation, dtype=float)
                 k = int(m.parents[k])
@@ -191,21 +188,21 @@ class SelfCollision:
         rows = (lever @ data.J[:, self.columns]) * self.support_cols[joints]
         return rows[k:] - rows[:k]
 
-    def pair_names(self, k: int) -> tuple[str, str]:
-        return self.names[k]
 
-
-def _axis_distance(jm: pin.JointModel, point: np.ndarray) -> float:
-    """Distance from a revolute joint's axis (through its origin, in its frame) to ``point``; the
-    distance to the origin for any other joint type (a bound for every rotation about the origin)."""
+def _joint_reach(jm: pin.JointModel, point: np.ndarray, below: float) -> float:
+    """Speed bound of any point of a geometry per unit speed of joint ``jm``: 1 for a prismatic joint;
+    otherwise the distance from the joint's axis (through its origin, in its frame; the origin itself
+    for a joint of another type) to ``point``, plus ``below``, how far the geometry reaches from it."""
     name = jm.shortname()
+    if name.startswith("JointModelP"):
+        return 1.0
     axis = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}.get(name)
     if axis is None and name == "JointModelRevoluteUnaligned":
         axis = tuple(np.asarray(jm.extract().axis, dtype=float))
-    if axis is not None:
-        a = np.asarray(axis) / np.linalg.norm(axis)
-        return float(np.linalg.norm(point - (point @ a) * a))
-    return float(np.linalg.norm(point))
+    if axis is None:
+        return float(np.linalg.norm(point)) + below
+    a = np.asarray(axis) / np.linalg.norm(axis)
+    return float(np.linalg.norm(point - (point @ a) * a)) + below
 
 
 def _levi_civita() -> np.ndarray:

@@ -35,29 +35,17 @@ def forward(model: pin.Model, data: pin.Data, q: np.ndarray) -> None:
     pin.updateFramePlacements(model, data)
 
 
-def descriptor_jacobian(model: pin.Model, data: pin.Data, task: TaskRows, columns: np.ndarray) -> np.ndarray:
-    """J_k (Eq. 4 block): [angular rows; linear rows] over ``columns`` (after :func:`forward`)."""
-    full = pin.getFrameJacobian(model, data, task.frame_id, pin.LOCAL_WORLD_ALIGNED)[:, columns]
-    parts = []
-    if task.orientation:
-        parts.append(full[3:])
-    if task.position:
-        parts.append(full[:3])
-    return np.vstack(parts) if len(parts) > 1 else parts[0]
+def descriptor_rows(model: pin.Model, data: pin.Data, task: TaskRows) -> list[np.ndarray]:
+    """J_k (Eq. 4 block) over every v column: [angular rows] and/or [linear rows] (after :func:`forward`)."""
+    full = pin.getFrameJacobian(model, data, task.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    return ([full[3:]] if task.orientation else []) + ([full[:3]] if task.position else [])
 
 
 def task_jacobian(model: pin.Model, data: pin.Data, tasks: list[TaskRows], columns: np.ndarray) -> np.ndarray:
-    """The augmented task Jacobian J = [J_1; ...; J_N] (Eq. 4) of ``tasks``."""
+    """The augmented task Jacobian J = [J_1; ...; J_N] (Eq. 4) of ``tasks`` over ``columns``."""
     if not tasks:
         return np.zeros((0, len(columns)))
-    rows = []
-    for t in tasks:  # the rows of descriptor_jacobian, gathered before one column selection
-        full = pin.getFrameJacobian(model, data, t.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        if t.orientation:
-            rows.append(full[3:])
-        if t.position:
-            rows.append(full[:3])
-    return np.concatenate(rows)[:, columns]
+    return np.concatenate([r for t in tasks for r in descriptor_rows(model, data, t)])[:, columns]
 
 
 def frame_position(data: pin.Data, frame_id: int) -> np.ndarray:

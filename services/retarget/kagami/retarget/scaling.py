@@ -48,8 +48,6 @@ class StackedMaps:
     """n x 3"""
     axes_t: np.ndarray
     """M^T (the maps share the profile's axes)"""
-    scale_col: np.ndarray
-    """scale as an n x 1 column"""
     identity: bool
     """M = I (x forward, y left, z up already): the products are skipped"""
 
@@ -60,13 +58,13 @@ class StackedMaps:
             raise ValueError("descriptor maps of one profile share its scaling axes")
         scale = np.array([m.scale for m in maps], dtype=float)
         return StackedMaps(scale, np.array([m.robot_anchor for m in maps]).reshape(-1, 3), np.ascontiguousarray(axes.T),
-                           scale[:, None], bool(np.array_equal(axes, np.eye(3))))
+                           bool(np.array_equal(axes, np.eye(3))))
 
     def targets(self, rows: list[int], p_h: np.ndarray, v_h: np.ndarray, anchor_p: np.ndarray, anchor_v: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DescriptorMap.target` of maps ``rows`` at once (k x 3 inputs and outputs)."""
         if len(rows) == len(self.scale):  # every descriptor present (the usual frame): no gathering
-            s, anchor = self.scale_col, self.robot_anchor
+            s, anchor = self.scale[:, None], self.robot_anchor
         else:
             s, anchor = self.scale[rows, None], self.robot_anchor[rows]
         dp, dv = p_h - anchor_p, v_h - anchor_v

@@ -35,8 +35,18 @@ class Blend:
     t0_ns: int
     duration_s: float
 
+    def progress(self, now_ns: int) -> float:
+        """u = (t − t_0) / T, clamped to [0, 1] (1 at once for T <= 0)."""
+        if self.duration_s <= 0:
+            return 1.0
+        return min(1.0, max(0.0, (now_ns - self.t0_ns) / 1e9 / self.duration_s))
+
+    def paused(self, pause_ns: int) -> Blend:
+        """The same blend resumed after a pause of ``pause_ns`` (its clock stood still meanwhile)."""
+        return Blend(self.q0, self.t0_ns + pause_ns, self.duration_s)
+
     def done(self, now_ns: int) -> bool:
-        return (now_ns - self.t0_ns) / 1e9 >= self.duration_s
+        return self.progress(now_ns) >= 1.0
 
     def apply(self, now_ns: int, q_r: np.ndarray, qd_r: np.ndarray,
               qdd_r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -44,7 +54,7 @@ class Blend:
         T = self.duration_s
         if T <= 0:
             return q_r, qd_r, qdd_r
-        s, ds, dds = min_jerk((now_ns - self.t0_ns) / 1e9 / T)
+        s, ds, dds = min_jerk(self.progress(now_ns))
         sd, sdd = ds / T, dds / T**2
         d = q_r - self.q0
         return (self.q0 + s * d,

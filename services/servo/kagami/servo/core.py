@@ -319,7 +319,7 @@ class ServoCore:
         if self._late_since_ns is not None and self._blend is not None:
             # the robot held still through the late states: the resume blend pauses with it, so the
             # command goes on from where the blend was instead of stepping by the time it lost
-            self._blend = replace(self._blend, t0_ns=self._blend.t0_ns + now_ns - self._late_since_ns)
+            self._blend = self._blend.paused(now_ns - self._late_since_ns)
         self._late_since_ns = None
         self._late_hold = None
         if mode == "tracking":
@@ -391,8 +391,7 @@ class ServoCore:
         counting only time the robot was not held for late states; None when no blend runs."""
         if self._blend is None:
             return None
-        paused = now_ns - self._late_since_ns if self._late_since_ns is not None else 0
-        return min(1.0, max(0.0, (now_ns - paused - self._blend.t0_ns) / 1e9 / self._blend.duration_s))
+        return self._blend.progress(now_ns if self._late_since_ns is None else self._late_since_ns)
 
     def counters(self) -> dict[str, int]:
         c = self.fifo.counters
