@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -110,6 +110,8 @@ class Counters:
 
 class CCLIK:
     """CCLIK solver state for one robot (not thread-safe: one caller at a time)."""
+
+    backend = "python"
 
     def __init__(self, robot: RobotModel, gains: Gains | None = None) -> None:
         self.robot = robot
@@ -215,6 +217,21 @@ class CCLIK:
             self._row_w_cache[key] = w if np.any(w != 1.0) else None
         return self._row_w_cache[key]
 
+    def _active_tasks(self, targets: Mapping[str, Target], selected: str | None,
+                      positions: Callable[[], dict[str, np.ndarray]]) -> tuple[str | None, list[jac.TaskRows]]:
+        """The speech selection in force and the descriptors in the task (Section V): a selection
+        latches the other descriptors where they are (``positions()``: at the current q) and drops
+        the descriptors upstream of the selected one (zero priority)."""
+        if selected not in targets:
+            selected = None
+        if selected != self.selected:
+            self.latched = positions() if selected is not None else {}
+            self.selected = selected
+        tasks = [t for t in self.tasks if t.name in targets or (selected is not None and t.name in self.latched)]
+        if selected is not None:
+            tasks = [t for t in tasks if t.name == selected or not self.upstream[selected][t.name]]
+        return selected, tasks
+
     # ------------------------------------------------------------ the step
     def step(self, targets: Mapping[str, Target], dt: float, *, nudges: Mapping[str, np.ndarray] | None = None,
              selected: str | None = None, head: Mapping[str, float] | None = None) -> StepResult:
@@ -230,18 +247,10 @@ class CCLIK:
         jac.forward(model, data, self.q)
         q_ik = self.q[self.ik]
 
-        # Section V: selection latches the other descriptors where they are.
-        if selected not in targets:
-            selected = None
-        if selected != self.selected:
-            self.latched = ({t.name: jac.frame_position(data, t.frame_id) for t in self.tasks}
-                            if selected is not None else {})
-            self.selected = selected
+        selected, tasks = self._active_tasks(
+            targets, selected, lambda: {t.name: jac.frame_position(data, t.frame_id) for t in self.tasks})
 
         # Eqs. 1-5: stacked Jacobian, desired velocity, error.
-        tasks = [t for t in self.tasks if t.name in targets or (selected is not None and t.name in self.latched)]
-        if selected is not None:  # zero priority for descriptors upstream of the selected one
-            tasks = [t for t in tasks if t.name == selected or not self.upstream[selected][t.name]]
         J = jac.task_jacobian(model, data, tasks, self.ik)
         b, errors = self._task_velocity(tasks, targets, nudges, selected)
         row_w = self._row_weights(tasks)

@@ -95,7 +95,8 @@ def task_frames(names: tuple[str, ...], points: np.ndarray, rate: float, start: 
 
 
 def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray, rate: float, *,
-                   measure_human: bool = True, distance_every: int = 1, settle_s: float = 2.0) -> ClipResult:
+                   measure_human: bool = True, distance_every: int = 1, settle_s: float = 2.0,
+                   backend: str = "auto") -> ClipResult:
     """Retarget a keypoint track (T x K x 3 at ``rate`` Hz); see the module doc for the metrics.
 
     ``settle_s``: before the clip, hold its first frame this long (not measured), so the robot
@@ -103,12 +104,13 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
     ``measure_human``: scale with the clip's own median limb lengths instead of the profile's.
     ``distance_every``: independent exact all-pair distances every n-th frame (1 = every frame);
     the other frames use the guard's exact distances of the pairs near enough to matter.
+    ``backend``: the CCLIK step's (``auto`` | ``native`` | ``python``).
     """
     profile = robot.profile
     lengths = None
     if measure_human:
         lengths = human_lengths(profile, [dict(zip(names, p)) for p in points])
-    rt = Retargeter(robot, human_lengths=lengths)
+    rt = Retargeter(robot, human_lengths=lengths, backend=backend)
     desc_names = tuple(d.name for d in profile.descriptors)
     out_idx = rt.out_idx
     T, D = len(points), len(desc_names)

@@ -9,7 +9,7 @@ TaskFrame) and by the offline clip tool. Rules (each counted):
   -> the head holds; a descriptor whose keypoint or anchor is missing or below ``min_confidence``
   is left out of the task (its joints hold unless another task needs them);
 - nudges and the speech selection on unknown descriptors are ignored;
-- a non-finite step holds the last good posture (inside :class:`CCLIK`).
+- a non-finite step holds the last good posture (inside the CCLIK step).
 
 Holding means publishing the last posture with zero velocity and acceleration.
 """
@@ -24,9 +24,10 @@ import pinocchio as pin
 
 from kagami.protocol import TaskFrame
 
-from .cclik import CCLIK, StepResult, Target
+from .cclik import StepResult, Target
 from .head import HeadLimits, head_goal, head_step
 from .model import RobotModel
+from .native import make_solver
 from .scaling import DescriptorMap, StackedMaps, build_maps
 
 
@@ -50,10 +51,11 @@ class Retargeter:
     """Scaling, CCLIK and head retargeting for one robot (not thread-safe)."""
 
     def __init__(self, robot: RobotModel, *, human_lengths: Mapping[str, float] | None = None,
-                 min_confidence: float = 0.3) -> None:
+                 min_confidence: float = 0.3, backend: str = "auto") -> None:
+        """``backend``: the CCLIK step's, ``auto`` | ``native`` | ``python`` (:func:`~.native.make_solver`)."""
         self.robot = robot
         self.profile = robot.profile
-        self.solver = CCLIK(robot)
+        self.solver = make_solver(robot, backend)
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, robot.q_reference)
         frames = {f.name: data.oMf[i].translation.copy() for i, f in enumerate(robot.model.frames)}
