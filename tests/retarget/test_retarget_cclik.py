@@ -7,6 +7,7 @@ import pytest
 
 from kagami.protocol import DescriptorTarget, Header, NudgeOffset, TaskFrame
 from kagami.retarget.cclik import CCLIK, Target
+from kagami.retarget.native import make_solver
 from kagami.retarget.collision import all_distances
 from kagami.retarget.profile import build_model, load_profile
 from kagami.retarget.retargeter import Retargeter
@@ -17,6 +18,12 @@ DT = 0.005
 @pytest.fixture(scope="module")
 def talos():
     return build_model(load_profile("talos"))
+
+
+@pytest.fixture(params=["python", "native"])
+def backend(request):
+    """Every behaviour holds for both CCLIK steps: the Python reference and the compiled one."""
+    return request.param
 
 
 def still(p):
@@ -30,8 +37,8 @@ def run(solver, targets, steps, **kw):
     return r
 
 
-def test_reachable_static_target_is_reached(talos):
-    s = CCLIK(talos)
+def test_reachable_static_target_is_reached(talos, backend):
+    s = make_solver(talos, backend)
     p0 = s.positions()
     goal = p0["left_wrist"] + np.array([0.12, 0.05, 0.15])
     r = run(s, {"left_wrist": still(goal), "right_wrist": still(p0["right_wrist"])}, 400)
@@ -40,8 +47,8 @@ def test_reachable_static_target_is_reached(talos):
     assert not r.held
 
 
-def test_moving_target_is_tracked_with_velocity_feedforward(talos):
-    s = CCLIK(talos)
+def test_moving_target_is_tracked_with_velocity_feedforward(talos, backend):
+    s = make_solver(talos, backend)
     p0 = s.positions()["left_wrist"]
     errs = []
     for k in range(600):
@@ -55,8 +62,8 @@ def test_moving_target_is_tracked_with_velocity_feedforward(talos):
     assert np.median(errs[100:]) < 2e-3
 
 
-def test_target_outside_the_joint_range_stops_the_joint_short_of_its_limit(talos):
-    s = CCLIK(talos)
+def test_target_outside_the_joint_range_stops_the_joint_short_of_its_limit(talos, backend):
+    s = make_solver(talos, backend)
     margin = talos.profile.position_margin
     elbow = talos.idx_q("arm_left_4_joint")  # range [-2.36, 0]: 0 is the straight arm
     shoulder = s.positions()["left_elbow"]
@@ -72,9 +79,9 @@ def test_target_outside_the_joint_range_stops_the_joint_short_of_its_limit(talos
     assert qs[-1, elbow] <= talos.upper[elbow] - margin  # ... and stopped short of it
 
 
-def test_weights_slow_a_joint_approaching_its_limit(talos):
+def test_weights_slow_a_joint_approaching_its_limit(talos, backend):
     """The composite weight of the elbow rises as it nears its limit (Eq. 17 dilutes W_JL by a)."""
-    s = CCLIK(talos)
+    s = make_solver(talos, backend)
     elbow = talos.idx_q("arm_left_4_joint")
     col = list(talos.indices(talos.profile.ik_joints)).index(elbow)
     shoulder = s.positions()["left_elbow"]
@@ -98,8 +105,8 @@ def crossing_targets(s: CCLIK, *, ahead: float, up: float, half_width: float) ->
             "right_wrist": still(centre + np.array([0.0, half_width, 0.0]))}
 
 
-def test_crossing_arm_targets_keep_the_safety_margin(talos):
-    s = CCLIK(talos)
+def test_crossing_arm_targets_keep_the_safety_margin(talos, backend):
+    s = make_solver(talos, backend)
     margin = talos.profile.collision.safety_margin
     targets = crossing_targets(s, ahead=0.25, up=0.25, half_width=0.15)
     worst = np.inf
@@ -114,8 +121,8 @@ def test_crossing_arm_targets_keep_the_safety_margin(talos):
     assert s.counters.collision_guard_acts > 0 or r.n_checked_pairs > 0
 
 
-def test_speech_nudge_moves_the_commanded_hand_while_the_others_hold(talos):
-    s = CCLIK(talos)
+def test_speech_nudge_moves_the_commanded_hand_while_the_others_hold(talos, backend):
+    s = make_solver(talos, backend)
     p0 = s.positions()
     base = {name: still(p0[name] + np.array([0.08, 0.0, 0.1])) for name in ("left_wrist", "right_wrist")}
     run(s, base, 300)
@@ -129,16 +136,16 @@ def test_speech_nudge_moves_the_commanded_hand_while_the_others_hold(talos):
         assert np.linalg.norm(after[other] - before[other]) < 1e-3
 
 
-def test_nonfinite_step_holds_the_last_good_posture(talos):
-    s = CCLIK(talos)
+def test_nonfinite_step_holds_the_last_good_posture(talos, backend):
+    s = make_solver(talos, backend)
     q0 = s.q.copy()
     r = s.step({"left_wrist": Target(np.array([np.nan, 0.0, 0.0]), np.zeros(3))}, DT)
     assert r.held and np.array_equal(r.q, q0) and np.all(r.qd == 0)
     assert s.counters.nonfinite_holds == 1
 
 
-def test_velocity_limit_is_never_exceeded(talos):
-    s = CCLIK(talos)
+def test_velocity_limit_is_never_exceeded(talos, backend):
+    s = make_solver(talos, backend)
     vmax = np.array([talos.profile.velocity_limits[j] for j in talos.profile.ik_joints])
     ik = talos.indices(talos.profile.ik_joints)
     p0 = s.positions()
@@ -166,8 +173,8 @@ HUMAN = {"left_shoulder": (0.0, 0.18, 1.45), "right_shoulder": (0.0, -0.18, 1.45
          "left_wrist": (0.25, 0.22, 1.05), "right_wrist": (0.25, -0.22, 1.05)}
 
 
-def test_scaled_targets_are_tracked_and_reference_order_is_the_profile_order(talos):
-    rt = Retargeter(talos)
+def test_scaled_targets_are_tracked_and_reference_order_is_the_profile_order(talos, backend):
+    rt = Retargeter(talos, backend=backend)
     ref = None
     for k in range(300):
         ref = rt.process(_frame(k, HUMAN))
@@ -181,8 +188,8 @@ def test_scaled_targets_are_tracked_and_reference_order_is_the_profile_order(tal
     assert m.scale == pytest.approx(0.5385 / 0.56, rel=0.02)  # Talos arm ≈ 0.54 m, default human 0.56 m
 
 
-def test_hold_rules(talos):
-    rt = Retargeter(talos)
+def test_hold_rules(talos, backend):
+    rt = Retargeter(talos, backend=backend)
     first = rt.process(_frame(1, HUMAN))
     assert first is not None and first.held == ""
     assert rt.process(_frame(1, HUMAN)) is None  # not newer: dropped
@@ -199,8 +206,8 @@ def test_hold_rules(talos):
     assert c["held_body_invalid"] == 1 and c["nudges_unknown"] == 1 and c["selection_unknown"] == 1
 
 
-def test_head_follows_pan_tilt_within_limits(talos):
-    rt = Retargeter(talos)
+def test_head_follows_pan_tilt_within_limits(talos, backend):
+    rt = Retargeter(talos, backend=backend)
     pan_i, tilt_i = talos.idx_q("head_2_joint"), talos.idx_q("head_1_joint")
     for k in range(400):
         rt.process(_frame(k, HUMAN, head_valid=True, head_pan=0.5, head_tilt=0.2))
@@ -219,9 +226,9 @@ def test_head_follows_pan_tilt_within_limits(talos):
     assert rt.solver.q[pan_i] == pytest.approx(held)
 
 
-def test_robot_without_head_ignores_head_pose():
+def test_robot_without_head_ignores_head_pose(backend):
     icub = build_model(load_profile("icub"))
-    rt = Retargeter(icub)
+    rt = Retargeter(icub, backend=backend)
     ref = None
     for k in range(50):
         ref = rt.process(_frame(k, HUMAN, head_valid=True, head_pan=0.7, head_tilt=0.3))
@@ -229,13 +236,13 @@ def test_robot_without_head_ignores_head_pose():
     assert ref.names == icub.profile.reference_joints and len(ref.names) == 17
 
 
-def test_orientation_task_holds_the_reference_orientation(talos):
+def test_orientation_task_holds_the_reference_orientation(talos, backend):
     import pinocchio as pin
     from dataclasses import replace
     prof = talos.profile
     descs = tuple(replace(d, orientation=True) if d.name == "left_wrist" else d for d in prof.descriptors)
     robot = replace(talos, profile=replace(prof, descriptors=descs))
-    s = CCLIK(robot)
+    s = make_solver(robot, backend)
     fid = robot.frame_id("arm_left_7_link")
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, s.q)
@@ -247,10 +254,10 @@ def test_orientation_task_holds_the_reference_orientation(talos):
     assert np.linalg.norm(data.oMf[fid].translation - goal) < 3e-3
 
 
-def test_guard_alone_prevents_penetration_and_counts(talos):
+def test_guard_alone_prevents_penetration_and_counts(talos, backend):
     """With the collision weights switched off (ρ ≈ 0) only the final guard protects: it must act."""
     from dataclasses import replace
-    s = CCLIK(talos, gains=replace(talos.profile.gains, rho=1e-12))
+    s = make_solver(talos, backend, gains=replace(talos.profile.gains, rho=1e-12))
     margin = talos.profile.collision.safety_margin
     targets = crossing_targets(s, ahead=0.3, up=0.2, half_width=0.2)
     worst = np.inf
@@ -264,9 +271,9 @@ def test_guard_alone_prevents_penetration_and_counts(talos):
     assert worst >= margin - 1e-6
 
 
-def test_romeo_head_follows_pan_tilt():
+def test_romeo_head_follows_pan_tilt(backend):
     romeo = build_model(load_profile("romeo"))
-    rt = Retargeter(romeo)
+    rt = Retargeter(romeo, backend=backend)
     for k in range(300):
         rt.process(_frame(k, HUMAN, head_valid=True, head_pan=0.4, head_tilt=0.2))
     q = rt.solver.q

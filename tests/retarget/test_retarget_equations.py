@@ -52,6 +52,16 @@ def test_w_jl_is_one_at_mid_range_and_when_moving_away():
     assert np.allclose(wt.switched_weights(away, toward_prev), 1.0)
 
 
+def test_switch_counts_a_rounding_size_change_as_a_tie():
+    """Δ|g| = 0 gives 1 + |g| (Eq. 8's >=), also when rounding makes it a hair negative; a real
+    decrease still gives 1."""
+    g = np.array([2.5, -0.7, 40.0])
+    assert np.array_equal(wt.switched_weights(g, g), 1.0 + np.abs(g))
+    hair = g * (1.0 - 1e-13)
+    assert np.array_equal(wt.switched_weights(hair, g), 1.0 + np.abs(hair))
+    assert np.array_equal(wt.switched_weights(g * (1.0 - 1e-6), g), np.ones(3))
+
+
 def test_w_jl_grows_toward_a_limit():
     lo, hi = np.array([-1.0]), np.array([1.0])
     qs = [0.2, 0.5, 0.8, 0.95, 0.99]

@@ -75,6 +75,18 @@ class NativeCCLIK(CCLIK):
         if hasattr(self, "_native"):  # (CCLIK.__init__ resets before the native step exists)
             self._native.reset(np.ascontiguousarray(self.q))
 
+    def copy_state(self, other: CCLIK) -> None:
+        """Take over ``other``'s whole solver state (a CCLIK of the same robot): both then compute
+        the same next step. For comparing the two steps."""
+        ex = other.exact_at_q
+        f = np.ascontiguousarray
+        self._native.set_state(f(other.q), f(other.qd), f(other.prev_grad_h), f(other.prev_grad_f),
+                               other.prev_near.astype(np.int64), f(other.lower_bound), ex.pairs.astype(np.int64),
+                               f(ex.distance), f(ex.p_a).reshape(-1, 3), f(ex.p_b).reshape(-1, 3),
+                               f(ex.normal).reshape(-1, 3), bool(other.covered))
+        self.q, self.qd = other.q.copy(), other.qd.copy()
+        self.selected, self.latched = other.selected, {k: v.copy() for k, v in other.latched.items()}
+
     def step(self, targets: Mapping[str, Target], dt: float, *, nudges: Mapping[str, np.ndarray] | None = None,
              selected: str | None = None, head: Mapping[str, float] | None = None) -> StepResult:
         """As :meth:`CCLIK.step`, computed by the compiled step."""

@@ -29,10 +29,18 @@ def joint_limit_gradient(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return (hi - lo) ** 2 * (2.0 * q - hi - lo) / (4.0 * (hi - q) ** 2 * (q - lo) ** 2)
 
 
+SWITCH_TIE = 1e-9
+"""Relative tolerance of the switch's Δ|g| >= 0. A gradient that did not change but for rounding (a
+pair whose two bodies did not move relative to each other, a joint that did not move) counts as not
+decreasing: otherwise the last bits of the arithmetic would pick the weight, and the Python and the
+compiled step, which sum in different orders, would disagree."""
+
+
 def switched_weights(grad: np.ndarray, prev_grad: np.ndarray) -> np.ndarray:
-    """Diagonal of W_JL (Eq. 8) or W_COL_j (Eq. 11): 1 + |g| where Δ|g| >= 0, else 1."""
-    mag = np.abs(grad)
-    return np.where(mag - np.abs(prev_grad) >= 0.0, 1.0 + mag, 1.0)
+    """Diagonal of W_JL (Eq. 8) or W_COL_j (Eq. 11): 1 + |g| where Δ|g| >= 0, else 1 (a decrease
+    within :data:`SWITCH_TIE` of |g| is a tie, i.e. Δ|g| = 0)."""
+    mag, prev = np.abs(grad), np.abs(prev_grad)
+    return np.where(mag - prev >= -SWITCH_TIE * prev, 1.0 + mag, 1.0)
 
 
 def collision_potential(d: float | np.ndarray, rho: float, alpha: float, beta: float) -> float | np.ndarray:

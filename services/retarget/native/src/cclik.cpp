@@ -27,10 +27,12 @@ double joint_limit_gradient(double q, double lo, double hi) {
   return r * r * (2.0 * q - hi - lo) / (4.0 * a * a * b * b);
 }
 
+constexpr double kSwitchTie = 1e-9;  // weights.SWITCH_TIE
+
 // weights.switched_weights (Eqs. 8 and 11)
 double switched(double g, double prev) {
-  const double mag = std::abs(g);
-  return mag - std::abs(prev) >= 0.0 ? 1.0 + mag : 1.0;
+  const double mag = std::abs(g), before = std::abs(prev);
+  return mag - before >= -kSwitchTie * before ? 1.0 + mag : 1.0;
 }
 
 // weights.collision_potential_derivative (Eq. 13)
@@ -111,6 +113,25 @@ void Step::reset(const Vec& q) {
   pinocchio::updateFramePlacements(model_, *data_);
   reference_rotation_.clear();
   for (int f : s_.task_frame) reference_rotation_.push_back(data_->oMf[f].rotation());
+}
+
+void Step::set_state(const Vec& q, const Vec& qd, const Vec& prev_grad_h, const Mat& prev_grad_f,
+                     const std::vector<int>& prev_near, const Vec& lower_bound, const Near& exact_at_q, bool covered) {
+  const bool ok = q.size() == model_.nq && qd.size() == model_.nv && prev_grad_h.size() == n_ &&
+                  prev_grad_f.rows() == n_pairs() && prev_grad_f.cols() == n_ && lower_bound.size() == n_pairs();
+  if (!ok) throw std::invalid_argument("set_state: wrong sizes");
+  for (int k : prev_near)
+    if (k < 0 || k >= n_pairs()) throw std::invalid_argument("set_state: pair index out of range");
+  for (int k : exact_at_q.pairs)
+    if (k < 0 || k >= n_pairs()) throw std::invalid_argument("set_state: pair index out of range");
+  q_ = q;
+  qd_ = qd;
+  prev_grad_h_ = prev_grad_h;
+  prev_grad_f_ = prev_grad_f;
+  prev_near_ = prev_near;
+  lower_bound_ = lower_bound;
+  exact_at_q_ = exact_at_q;
+  covered_ = covered;
 }
 
 // CCLIK._task_velocity and jacobian.task_jacobian (Eqs. 1-5), with the profile's row weights

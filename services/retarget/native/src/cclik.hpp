@@ -77,6 +77,10 @@ class Step {
  public:
   Step(const std::string& model_text, const std::string& geometry_text, Setup setup);
   void reset(const Vec& q);
+  // Take over another solver's whole state (CCLIK.reset's variables): lets tests step the Python
+  // reference and this step from exactly the same state.
+  void set_state(const Vec& q, const Vec& qd, const Vec& prev_grad_h, const Mat& prev_grad_f,
+                 const std::vector<int>& prev_near, const Vec& lower_bound, const Near& exact_at_q, bool covered);
   Outcome step(const Request& request);
   const Vec& q() const { return q_; }
   int n_pairs() const { return static_cast<int>(geom_.collisionPairs.size()); }

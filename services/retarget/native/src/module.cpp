@@ -99,6 +99,26 @@ NB_MODULE(_cclik, m) {
           "joint_of"_a, "motion"_a, "damping"_a, "kp"_a, "kp_orientation"_a, "rho"_a, "alpha"_a, "beta"_a,
           "selection_hold_weight"_a, "collision_enabled"_a, "activation_distance"_a, "safety_margin"_a)
       .def("reset", [](kagami::Step& s, In1<double> q) { s.reset(eig(q)); }, "q"_a)
+      .def(
+          "set_state",
+          [](kagami::Step& s, In1<double> q, In1<double> qd, In1<double> prev_grad_h, In2<double> prev_grad_f,
+             In1<std::int64_t> prev_near, In1<double> lower_bound, In1<std::int64_t> pairs, In1<double> distance,
+             In2<double> p_a, In2<double> p_b, In2<double> normal, bool covered) {
+            const auto k = pairs.shape(0);
+            if (distance.shape(0) != k || p_a.shape(0) != k || p_b.shape(0) != k || normal.shape(0) != k ||
+                (k && (p_a.shape(1) != 3 || p_b.shape(1) != 3 || normal.shape(1) != 3)))
+              throw std::invalid_argument("set_state: the exact pairs' arrays must be k and k x 3");
+            kagami::Near exact;
+            for (std::size_t i = 0; i < k; ++i)
+              exact.push(static_cast<int>(pairs(i)), distance(i), Eigen::Vector3d(p_a(i, 0), p_a(i, 1), p_a(i, 2)),
+                         Eigen::Vector3d(p_b(i, 0), p_b(i, 1), p_b(i, 2)),
+                         Eigen::Vector3d(normal(i, 0), normal(i, 1), normal(i, 2)));
+            s.set_state(eig(q), eig(qd), eig(prev_grad_h), eig2<kagami::Mat>(prev_grad_f), ints(prev_near),
+                        eig(lower_bound), exact, covered);
+          },
+          "q"_a, "qd"_a, "prev_grad_h"_a, "prev_grad_f"_a, "prev_near"_a, "lower_bound"_a, "pairs"_a, "distance"_a,
+          "p_a"_a, "p_b"_a, "normal"_a, "covered"_a,
+          "Take over a solver's whole state (kagami.retarget.cclik.CCLIK's reset variables).")
       .def_prop_ro("n_pairs", &kagami::Step::n_pairs)
       .def(
           "step",
