@@ -8,9 +8,11 @@ clip, peak joint velocity, the time of the CCLIK step (``step``: Eqs. 1-18 and t
 the step itself) and of the whole per-frame pipeline (``frame``: frame checks, scaling, head and the
 step; what session 1 reported as the step). Ends with
 ``BENCH retarget step_ms_p50=... step_ms_p99=... limit_violations=... min_self_dist_mm=...
-hand_err_mm_p50=... hand_err_mm_p95=... frame_ms_p50=... frame_ms_p99=... frame_cpu_ms_p50=...``.
+hand_err_mm_p50=... hand_err_mm_p95=... frame_ms_p50=... frame_ms_p99=... frame_cpu_ms_p50=...
+backend=native python_step_ms_p50=... speedup=...``: the compiled step is timed and measured, and the
+Python reference step is timed on the same clips for the speedup (``--no-reference`` skips it).
 
-    .venv/bin/python bench/retarget.py [--robot talos] [--rate 200] [--distance-every 20]
+    .venv/bin/python bench/retarget.py [--robot talos] [--rate 200] [--distance-every 20] [--backend auto]
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from kagami.retarget.clip import ClipResult, retarget_track
 from kagami.retarget.model import build_model
+from kagami.retarget.native import make_solver
 from kagami.retarget.profile import load_profile
 
 REPO = Path(__file__).resolve().parents[1]
@@ -55,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--distance-every", type=int, default=20,
                     help="independent exact all-pair distance every n-th frame (the guard's own exact "
                          "distances of near pairs are used on every frame)")
+    ap.add_argument("--backend", choices=("auto", "native", "python"), default="auto",
+                    help="CCLIK step timed and measured: compiled (native), the Python reference, or auto [auto]")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="skip timing the Python reference step on the same clips (for the speedup)")
     ap.add_argument("--velocity-scale", type=float, default=1.0,
                     help="multiply the profile's joint velocity limits (what-if: how much error is velocity saturation)")
     args = ap.parse_args(argv)
@@ -69,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.rate:g} Hz, model built in {time.perf_counter() - t_start:.1f} s")
 
     runs: list[tuple[str, ClipResult]] = []
+    tracks: list[tuple[tuple[str, ...], np.ndarray]] = []
     clips = sorted(MOCAP.glob("**/*.bvh")) if MOCAP.is_dir() else []
     if clips:
         from kagami.perception.bvh import descriptor_track, load_bvh
@@ -76,11 +84,16 @@ def main(argv: list[str] | None = None) -> int:
             fps = FPS_OVERRIDE.get(path.parent.name)
             track = descriptor_track(load_bvh(path, fps=fps), args.rate, anchor="follow")
             runs.append((path.stem, retarget_track(robot, track.names, track.points, args.rate,
-                                                   distance_every=args.distance_every)))
+                                                   distance_every=args.distance_every, backend=args.backend)))
+            tracks.append((track.names, track.points))
     else:
         print(f"no mocap clips under {MOCAP} (skipped); timing a synthetic two-arm motion instead")
         names, pts = synthetic(args.rate)
-        runs.append(("synthetic", retarget_track(robot, names, pts, args.rate, distance_every=args.distance_every)))
+        runs.append(("synthetic", retarget_track(robot, names, pts, args.rate, distance_every=args.distance_every,
+                                                 backend=args.backend)))
+        tracks.append((names, pts))
+    backend = make_solver(robot, args.backend).backend
+    print(f"CCLIK step: {backend}")
 
     head = (f"{'clip':44s} {'frames':>6s} {'hand p50':>8s} {'hand p95':>8s} {'elb p50':>8s} {'elb p95':>8s} "
             f"{'viol':>4s} {'min d mm':>8s} {'peak qd':>7s} {'step p50':>8s} {'step p99':>8s} {'frame p50':>9s} {'guard':>5s}")
@@ -103,10 +116,18 @@ def main(argv: list[str] | None = None) -> int:
           f"total {time.perf_counter() - t_start:.1f} s")
     print(f"CCLIK step alone (Eqs. 1-18 + guard): p50 {np.median(cclik):.3f} p99 {np.percentile(cclik, 99):.3f} ms; "
           f"the whole per-frame pipeline (checks, scaling, head, CCLIK): p50 {np.median(steps):.3f} ms")
+    extra = ""
+    if backend == "native" and not args.no_reference:
+        # the Python reference step on the same clips (same frames, metrics not reported)
+        ref = np.concatenate([retarget_track(robot, n, pts, args.rate, distance_every=10**9, backend="python").cclik_s
+                              for n, pts in tracks]) * 1e3
+        ratio = np.median(ref) / np.median(cclik)
+        print(f"Python reference step on the same clips: p50 {np.median(ref):.3f} ms; compiled step {ratio:.1f}x faster")
+        extra = f" python_step_ms_p50={np.median(ref):.3f} speedup={ratio:.2f}"
     print(f"BENCH retarget step_ms_p50={np.median(cclik):.3f} step_ms_p99={np.percentile(cclik, 99):.3f} "
           f"limit_violations={viol} min_self_dist_mm={min_d:.2f} hand_err_mm_p50={np.median(hand):.2f} "
           f"hand_err_mm_p95={np.percentile(hand, 95):.2f} frame_ms_p50={np.median(steps):.3f} "
-          f"frame_ms_p99={np.percentile(steps, 99):.3f} frame_cpu_ms_p50={np.median(cpu):.3f}")
+          f"frame_ms_p99={np.percentile(steps, 99):.3f} frame_cpu_ms_p50={np.median(cpu):.3f} backend={backend}{extra}")
     return 0
 
 

@@ -31,11 +31,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--profile-lengths", action="store_true",
                    help="scale with the profile's human limb lengths instead of the clip's own")
     p.add_argument("--distance-every", type=int, default=1, help="independent exact all-pair self-distance every n-th frame [1]")
+    p.add_argument("--backend", choices=("auto", "native", "python"), default="auto",
+                   help="CCLIK step: compiled, the Python reference, or compiled when it loads [auto]")
     return p
 
 
 def run(clip_path: Path, robot: str, rate: float, fps: float | None, anchor: str, measure_human: bool,
-        distance_every: int):  # noqa: ANN201 - returns ClipResult
+        distance_every: int, backend: str = "auto"):  # noqa: ANN201 - returns ClipResult
     from kagami.perception.bvh import descriptor_track, load_bvh
 
     from .clip import retarget_track
@@ -46,7 +48,7 @@ def run(clip_path: Path, robot: str, rate: float, fps: float | None, anchor: str
     track = descriptor_track(clip, rate, anchor=anchor)  # type: ignore[arg-type]
     model = build_model(profile)
     return retarget_track(model, track.names, track.points, rate, measure_human=measure_human,
-                          distance_every=max(1, distance_every))
+                          distance_every=max(1, distance_every), backend=backend)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +62,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         result = run(path, args.robot, args.rate, args.fps, args.anchor, not args.profile_lengths,
-                     args.distance_every)
+                     args.distance_every, args.backend)
     except ProfileError as exc:
+        print(f"kagami retarget: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # --backend native without the compiled step
         print(f"kagami retarget: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:  # BVHError is a ValueError

@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
@@ -33,6 +34,9 @@ class RetargetConfig:
     min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
     status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
     stale_ms: float = opt(0.0, "hold task frames older than this, ms (0: the profile's gains.stale_s)")
+    ik_backend: Literal["auto", "native", "python"] = opt(
+        "auto", "CCLIK step: native (compiled, fails when it cannot load), python (the reference, ~4x slower), "
+                "auto (native when it loads, else python with a warning)")
 
 
 class RetargetService:
@@ -47,7 +51,8 @@ class RetargetService:
         robot = build_model(profile)
         lengths = ({name: cfg.human_arm_length for name in profile.scaling.groups}
                    if cfg.human_arm_length > 0 else None)
-        self.retargeter = Retargeter(robot, human_lengths=lengths, min_confidence=cfg.min_confidence)
+        self.retargeter = Retargeter(robot, human_lengths=lengths, min_confidence=cfg.min_confidence,
+                                     backend=cfg.ik_backend)
         self.lock = threading.Lock()
         self.last: Reference | None = None
         self.pending: TaskFrame | None = None
@@ -61,7 +66,8 @@ class RetargetService:
         node.rate_loop(cfg.status_hz or profile.gains.status_hz, self.publish_status, name="status")
         self.worker.start()
         node.log.info("retarget ready", extra={"profile": profile.name, "ik_joints": len(profile.ik_joints),
-                                                "pairs": len(robot.pairs)})
+                                                "pairs": len(robot.pairs),
+                                                "ik_backend": self.retargeter.solver.backend})
 
     def counters(self) -> dict[str, int]:
         with self.lock:
