@@ -6,21 +6,30 @@
 #                -t kagami:latest .                                               # local base (deploy/base)
 #
 # The base image needs python3 (3.11) with the venv module, and ca-certificates. The build installs
-# from PyPI and Debian's archive (libgomp1); add `--network host` where the default bridge network
-# has no way out.
+# from PyPI and Debian's archive (g++ and Python's headers for the builder, libgomp1 and EGL for the
+# image); add `--network host` where the default bridge network has no way out.
+#
+# Stages: `manifests` (what the dependency layer is built from), `deps` (compiler, uv, third-party
+# wheels and the compiled kagami-retarget-native into /opt/kagami), `project` (the workspace's own
+# members, editable, on top of `deps`), and the final image: the runtime libraries only (no
+# compiler, no uv), /opt/kagami copied from `deps` plus what `project` added to it, and /app.
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
-# Stage 1: only the lock and every workspace member's pyproject.toml, at their paths (a new member
-# needs no edit here). Its files change only when dependencies do, so stage 2's dependency layer
-# stays cached across code changes (timestamps zeroed: the layer's checksum depends on content only).
+# Stage 1: only the lock, every workspace member's pyproject.toml, at their paths (a new member
+# needs no edit here), and the whole source of the one compiled member, services/retarget/native.
+# Its files change only when dependencies or the C++ code do, so the dependency layer (and the
+# 45 s compilation) stays cached across other code changes (timestamps zeroed: the layer's checksum
+# depends on content only).
 FROM ${BASE_IMAGE} AS manifests
 COPY . /src
 RUN mkdir /manifests && cd /src \
  && find . -name pyproject.toml -exec cp --parents {} /manifests/ \; \
  && cp uv.lock /manifests/ \
+ && cp -r --parents services/retarget/native /manifests/ \
  && find /manifests -exec touch -h -d @0 {} +
 
-FROM ${BASE_IMAGE}
+# Stage 2: the builder, with a C++ compiler; third-party dependencies and the native member.
+FROM ${BASE_IMAGE} AS deps
 
 ARG UV_VERSION=0.13.14
 ENV LANG=C.UTF-8 \
@@ -33,11 +42,13 @@ ENV LANG=C.UTF-8 \
     UV_NO_CACHE=1 \
     PATH=/opt/kagami/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 
-# Shared libraries the wheels expect from the system: OpenMP's libgomp (Pinocchio, coal) and EGL
-# with Mesa's software renderer (the sim's offscreen cameras, MUJOCO_GL=egl).
-RUN apt-get update -qq \
- && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri >/dev/null \
+# g++ for kagami-retarget-native (CMake and Ninja come as wheels of its build requirements), and
+# Python's headers where the base has none (Debian's python3; python:*-slim ships them).
+RUN pkgs="g++" \
+ && if [ ! -f "$(python3 -c 'import sysconfig; print(sysconfig.get_path("include"))')/Python.h" ]; then \
+      pkgs="$pkgs libpython3-dev"; fi \
+ && apt-get update -qq \
+ && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $pkgs >/dev/null \
  && rm -rf /var/lib/apt/lists/*
 
 # uv, in a venv of its own (Debian's python3 has no pip; pip uses the system trust store here).
@@ -47,14 +58,58 @@ RUN python3 -m venv /opt/uv \
 
 WORKDIR /app
 
-# Third-party dependencies first (a layer that changes only with uv.lock or a pyproject.toml).
+# Third-party dependencies, then the native member (compiled here, its CMake build folder dropped):
+# a layer that changes only with uv.lock, a pyproject.toml or the native member's sources.
 COPY --from=manifests /manifests/ ./
-RUN uv sync --frozen --no-dev --no-install-workspace --python python3
+RUN uv sync --frozen --no-dev --no-install-workspace --python python3 \
+ && uv sync --frozen --no-dev --inexact --package kagami-retarget-native --python python3 \
+ && rm -rf services/retarget/native/build
 
-# The project itself (.dockerignore keeps .venv, .git and build outputs out).
+# Stage 3: the project itself (.dockerignore keeps .venv, .git and build outputs out): the other
+# workspace members, editable. The native member stays as `deps` built it: not reinstalled
+# (--no-install-package; uv would rebuild it, its sources' ctimes are new here) and not removed
+# (--inexact; the environment is otherwise exactly the lock's already). The files this sync adds
+# to /opt/kagami or changes in it (size or time) are collected into /opt/project, a few kB, for the
+# final image; the sync must remove nothing (the build fails if it does).
+FROM deps AS project
 COPY . .
-RUN uv sync --frozen --no-dev --python python3 \
- && python -c "import zenoh, numpy, cv2, pinocchio, coal, viser, kagami.runtime.router" \
+RUN cd /opt/kagami \
+ && find . | sort >/tmp/paths.before \
+ && find . ! -type d -printf '%s %T@ %p\n' | sort >/tmp/files.before \
+ && cd /app && uv sync --frozen --no-dev --inexact --no-install-package kagami-retarget-native --python python3 \
+ && cd /opt/kagami \
+ && find . | sort | comm -23 /tmp/paths.before - >/tmp/removed \
+ && if [ -s /tmp/removed ]; then echo "the project sync removed from /opt/kagami:" >&2; cat /tmp/removed >&2; exit 1; fi \
+ && mkdir /opt/project \
+ && find . ! -type d -printf '%s %T@ %p\n' | sort | comm -13 /tmp/files.before - | cut -d' ' -f3- \
+    | while IFS= read -r f; do cp -a --parents "$f" /opt/project/ || exit 1; done \
+ && echo "project files in /opt/kagami: $(find /opt/project ! -type d | wc -l)" \
+ && rm /tmp/paths.before /tmp/files.before /tmp/removed
+
+# The image: no compiler, no uv.
+FROM ${BASE_IMAGE}
+
+ENV LANG=C.UTF-8 \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PATH=/opt/kagami/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
+
+# Shared libraries the wheels expect from the system: OpenMP's libgomp (Pinocchio, coal) and EGL
+# with Mesa's software renderer (the sim's offscreen cameras, MUJOCO_GL=egl).
+RUN apt-get update -qq \
+ && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+      libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri >/dev/null \
+ && rm -rf /var/lib/apt/lists/*
+
+# The environment in two layers: the dependencies (cached while only the project's code changes),
+# then the project's few files in it; then the sources the editable members point at.
+COPY --from=deps /opt/kagami /opt/kagami
+COPY --from=project /opt/project/ /opt/kagami/
+COPY --from=project /app /app
+WORKDIR /app
+
+RUN python -c "import zenoh, numpy, cv2, pinocchio, coal, viser, kagami.runtime.router" \
+ && python -c "from kagami.retarget.native import NATIVE_ERROR; assert NATIVE_ERROR is None, NATIVE_ERROR" \
  && MUJOCO_GL=egl python -c "import mujoco; mujoco.GLContext(64, 64).make_current()" \
  && useradd --create-home --home-dir /home/kagami --uid 10001 kagami
 
