@@ -257,3 +257,16 @@ def test_same_steps_on_a_real_clip_through_the_pipeline(talos):
             excused += 1
     assert compared >= 450 and excused <= 25
     assert A.counters() == B.counters()
+
+
+def test_without_the_compiled_step_auto_falls_back_loudly_and_native_refuses(monkeypatch, caplog):
+    import kagami.retarget.native as native
+    robot = build_model(load_profile("icub"))
+    monkeypatch.setattr(native, "_cclik", None)
+    monkeypatch.setattr(native, "NATIVE_ERROR", "ImportError: no module named _cclik")
+    with caplog.at_level("WARNING", logger="kagami.retarget"):
+        solver = make_solver(robot, "auto")
+    assert type(solver) is CCLIK and solver.backend == "python"
+    assert "not available (ImportError: no module named _cclik)" in caplog.text
+    with pytest.raises(RuntimeError, match="not available: ImportError"):
+        make_solver(robot, "native")
