@@ -182,6 +182,10 @@ def test_nonfinite_target_holds_in_both(talos):
         assert run.step(targets=bad).held
     run.check(min_compared=2)
     assert run.b.counters.nonfinite_holds == 2
+    head = {j: float("nan") for j in talos.profile.head_joints.joints}
+    q0 = run.a.q.copy()
+    r = run.step(targets={}, head=head)
+    assert r.held and np.array_equal(r.q, q0) and np.array_equal(run.b.q, q0)
 
 
 @pytest.mark.skipif(not MOCAP.is_dir(), reason="needs ../shared/data/mocap (shared test data)")

@@ -13,7 +13,7 @@ weights of joints outside the selected chain are multiplied by ``selection_hold_
 premultiplying W).
 
 Safety beyond the paper, in this order, each counted when it acts:
-1. NaN/Inf guard: a non-finite q̇ holds the last good posture.
+1. NaN/Inf guard: a non-finite q̇ (or head value) holds the last good posture.
 2. Velocity limit: q̇ is scaled uniformly so no joint exceeds its limit (direction preserved).
 3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits.
 4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
@@ -279,6 +279,7 @@ class CCLIK:
             qd_ik = np.zeros(len(self.ik))
 
         held = not math.isfinite(float(np.add.reduce(qd_ik)))  # any NaN/Inf makes the sum non-finite
+        held = held or bool(head) and not all(math.isfinite(v) for v in head.values())
         if held:
             self.counters.nonfinite_holds += 1
             qd_ik = np.zeros(len(self.ik))

@@ -378,6 +378,7 @@ Outcome Step::step(const Request& r) {
   }
 
   out.held = !std::isfinite(qd_ik.sum());
+  for (double v : r.head_value) out.held = out.held || !std::isfinite(v);
   if (out.held) qd_ik.setZero();
   double over = 0.0;
   for (int c = 0; c < n_; ++c) over = std::max(over, std::abs(qd_ik[c]) / s_.vmax_ik[c]);
