@@ -175,6 +175,7 @@ def test_same_steps_without_collision_checking(talos):
     run.check(min_compared=20)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the reference's numpy on Inf
 def test_nonfinite_target_holds_in_both(talos):
     run = Lockstep(CCLIK(talos), NativeCCLIK(talos))
     bad = {"left_wrist": Target(np.array([np.inf, 0.0, 0.0]), np.zeros(3))}
