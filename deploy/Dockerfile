@@ -15,18 +15,19 @@
 # compiler, no uv), /opt/kagami copied from `deps` plus what `project` added to it, and /app.
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
-# Stage 1: only the lock, every workspace member's pyproject.toml, at their paths (a new member
-# needs no edit here), and the whole source of the one compiled member, services/retarget/native.
-# Its files change only when dependencies or the C++ code do, so the dependency layer (and the
-# 45 s compilation) stays cached across other code changes (timestamps zeroed: the layer's checksum
-# depends on content only).
+# Stage 1: only the lock and every workspace member's pyproject.toml, at their paths (a new member
+# needs no edit here), in /manifests; the whole source of the one compiled member,
+# services/retarget/native, in /native. They change only when dependencies or the C++ code do, so
+# the dependency layers (the third-party wheels, then the 45 s compilation) stay cached across other
+# code changes, and a C++ change leaves the wheels' layer alone (timestamps zeroed: a layer's
+# checksum depends on content only).
 FROM ${BASE_IMAGE} AS manifests
 COPY . /src
-RUN mkdir /manifests && cd /src \
+RUN mkdir /manifests /native && cd /src \
  && find . -name pyproject.toml -exec cp --parents {} /manifests/ \; \
  && cp uv.lock /manifests/ \
- && cp -r --parents services/retarget/native /manifests/ \
- && find /manifests -exec touch -h -d @0 {} +
+ && cp -r --parents services/retarget/native /native/ \
+ && find /manifests /native -exec touch -h -d @0 {} +
 
 # Stage 2: the builder, with a C++ compiler; third-party dependencies and the native member.
 FROM ${BASE_IMAGE} AS deps
@@ -58,11 +59,14 @@ RUN python3 -m venv /opt/uv \
 
 WORKDIR /app
 
-# Third-party dependencies, then the native member (compiled here, its CMake build folder dropped):
-# a layer that changes only with uv.lock, a pyproject.toml or the native member's sources.
+# Third-party dependencies: a layer that changes only with uv.lock or a pyproject.toml.
 COPY --from=manifests /manifests/ ./
-RUN uv sync --frozen --no-dev --no-install-workspace --python python3 \
- && uv sync --frozen --no-dev --inexact --package kagami-retarget-native --python python3 \
+RUN uv sync --frozen --no-dev --no-install-workspace --python python3
+
+# The native member, compiled here (its CMake build folder dropped): a layer that changes only with
+# its sources.
+COPY --from=manifests /native/ ./
+RUN uv sync --frozen --no-dev --inexact --package kagami-retarget-native --python python3 \
  && rm -rf services/retarget/native/build
 
 # Stage 3: the project itself (.dockerignore keeps .venv, .git and build outputs out): the other
