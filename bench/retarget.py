@@ -27,7 +27,7 @@ import numpy as np
 
 from kagami.retarget.clip import ClipResult, retarget_track
 from kagami.retarget.model import build_model
-from kagami.retarget.native import make_solver
+from kagami.retarget.native import BACKENDS
 from kagami.retarget.profile import load_profile
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--distance-every", type=int, default=20,
                     help="independent exact all-pair distance every n-th frame (the guard's own exact "
                          "distances of near pairs are used on every frame)")
-    ap.add_argument("--backend", choices=("auto", "native", "python"), default="auto",
+    ap.add_argument("--backend", choices=BACKENDS, default="auto",
                     help="CCLIK step timed and measured: compiled (native), the Python reference, or auto [auto]")
     ap.add_argument("--no-reference", action="store_true",
                     help="skip timing the Python reference step on the same clips (for the speedup)")
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         runs.append(("synthetic", retarget_track(robot, names, pts, args.rate, distance_every=args.distance_every,
                                                  backend=args.backend)))
         tracks.append((names, pts))
-    backend = make_solver(robot, args.backend).backend
+    backend = runs[0][1].backend
     print(f"CCLIK step: {backend}")
 
     head = (f"{'clip':44s} {'frames':>6s} {'hand p50':>8s} {'hand p95':>8s} {'elb p50':>8s} {'elb p95':>8s} "

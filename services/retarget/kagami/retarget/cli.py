@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .native import BACKENDS
 from .profile import ProfileError, list_profiles, load_profile
 
 
@@ -31,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--profile-lengths", action="store_true",
                    help="scale with the profile's human limb lengths instead of the clip's own")
     p.add_argument("--distance-every", type=int, default=1, help="independent exact all-pair self-distance every n-th frame [1]")
-    p.add_argument("--backend", choices=("auto", "native", "python"), default="auto",
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
                    help="CCLIK step: compiled, the Python reference, or compiled when it loads [auto]")
     return p
 
@@ -63,10 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = run(path, args.robot, args.rate, args.fps, args.anchor, not args.profile_lengths,
                      args.distance_every, args.backend)
-    except ProfileError as exc:
-        print(f"kagami retarget: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:  # --backend native without the compiled step
+    except (ProfileError, RuntimeError) as exc:  # RuntimeError: --backend native without the compiled step
         print(f"kagami retarget: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:  # BVHError is a ValueError

@@ -52,6 +52,8 @@ class ClipResult:
     """T exact minimum self-distance per frame (m)."""
     limit_violations: int
     counters: dict[str, int]
+    backend: str = "python"
+    """The CCLIK step that ran: ``native`` or ``python``."""
 
     def errors(self, names: tuple[str, ...]) -> np.ndarray:
         idx = [self.descriptor_names.index(n) for n in names if n in self.descriptor_names]
@@ -153,4 +155,5 @@ def retarget_track(robot: RobotModel, names: tuple[str, ...], points: np.ndarray
     return ClipResult(times=np.arange(T) / rate, names=profile.reference_joints, q=q, qd=qd, qdd=qdd,
                       descriptor_names=desc_names, targets=targets, positions=positions, step_s=step_s,
                       step_cpu_s=step_cpu, cclik_s=cclik[np.isfinite(cclik)],
-                      min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters())
+                      min_distance=np.array(min_d), limit_violations=violations, counters=rt.counters(),
+                      backend=rt.solver.backend)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -24,7 +25,8 @@ from .collision import NearPairs
 from .model import RobotModel
 from .profile import Gains
 
-BACKENDS = ("auto", "native", "python")
+Backend = Literal["auto", "native", "python"]
+BACKENDS: tuple[str, ...] = get_args(Backend)
 
 try:
     import coal  # noqa: F401  - load the wheels' shared libraries first (the extension links them)
@@ -126,7 +128,7 @@ class NativeCCLIK(CCLIK):
                           elapsed_s=time.perf_counter() - t_start)
 
 
-def make_solver(robot: RobotModel, backend: str = "auto", gains: Gains | None = None) -> CCLIK:
+def make_solver(robot: RobotModel, backend: Backend | str = "auto", gains: Gains | None = None) -> CCLIK:
     """A CCLIK solver for ``robot`` with the chosen step backend (see module doc)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown CCLIK backend {backend!r}: expected one of {', '.join(BACKENDS)}")

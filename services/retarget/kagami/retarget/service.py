@@ -12,7 +12,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, replace
-from typing import Literal
 
 import numpy as np
 
@@ -22,6 +21,7 @@ from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
 from .model import build_model
+from .native import Backend
 from .profile import load_profile
 from .retargeter import Reference, Retargeter
 
@@ -34,7 +34,7 @@ class RetargetConfig:
     min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
     status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
     stale_ms: float = opt(0.0, "hold task frames older than this, ms (0: the profile's gains.stale_s)")
-    ik_backend: Literal["auto", "native", "python"] = opt(
+    ik_backend: Backend = opt(
         "auto", "CCLIK step: native (compiled, fails when it cannot load), python (the reference, ~4x slower), "
                 "auto (native when it loads, else python with a warning)")
 

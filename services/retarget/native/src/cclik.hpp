@@ -82,7 +82,6 @@ class Step {
   void set_state(const Vec& q, const Vec& qd, const Vec& prev_grad_h, const Mat& prev_grad_f,
                  const std::vector<int>& prev_near, const Vec& lower_bound, const Near& exact_at_q, bool covered);
   Outcome step(const Request& request);
-  const Vec& q() const { return q_; }
   int n_pairs() const { return static_cast<int>(geom_.collisionPairs.size()); }
 
  private:
