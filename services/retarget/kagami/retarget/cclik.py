@@ -183,6 +183,16 @@ class CCLIK:
         return wt.switched_weights(grad_f, prev), dd
 
     # ------------------------------------------------------------ task rows
+    def _desired(self, name: str, targets: Mapping[str, Target], nudges: Mapping[str, np.ndarray],
+                 selected: str | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """p_d and v_d of a position task (Eq. 5, Section V): p_r + Δp at ṗ_r, or, while another
+        descriptor is selected, the latched position with no feed-forward velocity (None)."""
+        if selected is not None and name != selected:
+            return self.latched[name], None
+        tgt = targets[name]
+        nudge = nudges.get(name)
+        return (tgt.position if nudge is None else tgt.position + nudge), tgt.velocity
+
     def _task_velocity(self, tasks: list[jac.TaskRows], targets: Mapping[str, Target],
                        nudges: Mapping[str, np.ndarray], selected: str | None) -> tuple[np.ndarray, dict[str, float]]:
         """Right-hand side v_d + K_p e of Eq. 5 stacked like J (Eqs. 1-4), and |e| per position task."""
@@ -196,13 +206,7 @@ class CCLIK:
                 b[row:row + 3] = g.kp_orientation * e_w
                 row += 3
             if t.position:
-                if selected is not None and t.name != selected:
-                    p_d, v_d = self.latched[t.name], None
-                else:
-                    tgt = targets[t.name]
-                    nudge = nudges.get(t.name)
-                    p_d = tgt.position if nudge is None else tgt.position + nudge
-                    v_d = tgt.velocity
+                p_d, v_d = self._desired(t.name, targets, nudges, selected)
                 e = p_d - data.oMf[t.frame_id].translation
                 errors[t.name] = math.sqrt(e @ e)
                 b[row:row + 3] = g.kp * e if v_d is None else v_d + g.kp * e

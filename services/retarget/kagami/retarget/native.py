@@ -99,13 +99,11 @@ class NativeCCLIK(CCLIK):
         k = len(tasks)
         p_d, v_d, has_v = np.empty((k, 3)), np.zeros((k, 3)), np.ones(k, dtype=np.uint8)
         for i, t in enumerate(tasks):
-            if selected is not None and t.name != selected:
-                p_d[i], has_v[i] = self.latched[t.name], 0
+            p_d[i], v = self._desired(t.name, targets, nudges, selected)
+            if v is None:
+                has_v[i] = 0
             else:
-                tgt = targets[t.name]
-                nudge = nudges.get(t.name)
-                p_d[i] = tgt.position if nudge is None else tgt.position + nudge
-                v_d[i] = tgt.velocity
+                v_d[i] = v
         if head:
             head_idx = np.array([self.robot.idx_q(n) for n in head], dtype=np.int64)
             head_val = np.array(list(head.values()), dtype=float)
