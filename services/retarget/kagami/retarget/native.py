@@ -2,7 +2,7 @@
 
 :class:`NativeCCLIK` is a :class:`~kagami.retarget.cclik.CCLIK` whose :meth:`step` runs in C++
 (``services/retarget/native/src/cclik.cpp``): the same equations (Eqs. 1-18), the same safety guard,
-in the same order, on the same model and convex geometry, about five times faster. Everything else
+in the same order, on the same model and convex geometry, about 2.5 times faster. Everything else
 (setup, speech selection and latching, positions, counters) is the Python class's own. The Python
 step stays the reference: tests check that both give the same postures on real clips.
 
@@ -133,6 +133,6 @@ def make_solver(robot: RobotModel, backend: Backend | str = "auto", gains: Gains
     if backend == "python":
         return CCLIK(robot, gains)
     if backend == "auto" and _cclik is None:
-        log.warning("compiled CCLIK step not available (%s): using the Python step, about 5x slower", NATIVE_ERROR)
+        log.warning("compiled CCLIK step not available (%s): using the Python step, about 2.5x slower", NATIVE_ERROR)
         return CCLIK(robot, gains)
     return NativeCCLIK(robot, gains)

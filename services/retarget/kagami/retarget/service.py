@@ -35,7 +35,7 @@ class RetargetConfig:
     status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
     stale_ms: float = opt(0.0, "hold task frames older than this, ms (0: the profile's gains.stale_s)")
     ik_backend: Backend = opt(
-        "auto", "CCLIK step: native (compiled, fails when it cannot load), python (the reference, ~4x slower), "
+        "auto", "CCLIK step: native (compiled, fails when it cannot load), python (the reference, ~2.5x slower), "
                 "auto (native when it loads, else python with a warning)")
 
 
