@@ -1,13 +1,17 @@
-"""Pure core of the sim: command validation and watchdog, wrench schedule, pacing, contacts."""
+"""Pure core of the sim: command validation and watchdog, wrench schedule, pacing, contacts, and the
+per-tick core (SimCore) that combines them, driven directly with messages and a test clock."""
 
 from __future__ import annotations
 
+import msgspec
 import numpy as np
 import pytest
 
+from kagami.protocol import ContactReport, ExternalWrench, HandCommand, Header, JointCommand, JointState
 from kagami.retarget.profile import load_profile
 from kagami.sim.command import CommandError, CommandState, closure_of, hand_targets, validate_command
 from kagami.sim.contacts import object_poses, robot_contacts
+from kagami.sim.core import SimCore, SimSettings
 from kagami.sim.model import build_model
 from kagami.sim.pacing import Pacer, RealTimeFactor
 from kagami.sim.physics import Simulator
@@ -200,3 +204,145 @@ def test_pacer_wall_at_is_the_states_measurement_time():
     fast.steps_due(10.0, 0.0)
     assert fast.wall_at(1.0) == pytest.approx(10.5)  # twice real time
     assert Pacer(0.001, 0.0).wall_at(1.0) is None  # free-running: no schedule
+
+
+# ---------------------------------------------------------------- the per-tick core
+
+ELBOW = "arm_left_4_joint"
+T0 = 100_000_000_000
+"""ns on the loop's monotonic clock: the first tick."""
+TICK = 5_000_000
+"""ns between two ticks at 200 Hz."""
+
+
+class Clock:
+    """A monotonic clock (seconds) that moves ``step`` on every reading."""
+
+    def __init__(self, t: float = 100.0, step: float = 0.0) -> None:
+        self.t, self.step = t, step
+
+    def __call__(self) -> float:
+        t = self.t
+        self.t += self.step
+        return t
+
+
+def _header(stamp_ns: int, source: str = "servo", seq: int = 0) -> Header:
+    return Header(source=source, seq=seq, stamp_ns=stamp_ns, wall_ns=stamp_ns)
+
+
+def _command(position: float, stamp_ns: int, source: str = "servo", name: str = ELBOW) -> JointCommand:
+    return JointCommand(header=_header(stamp_ns, source), names=[name], position=[position])
+
+
+def _ticks(core: SimCore, n: int, start: int = T0) -> list:
+    return [core.tick(start + k * TICK) for k in range(n)]
+
+
+def test_core_applies_joint_commands_and_publishes_the_state_they_cause(sim):
+    core = SimCore(sim, SimSettings(command_timeout_s=5.0))
+    i = sim.index(ELBOW)
+    cmd = _command(-1.0, stamp_ns=T0 - 1)
+    assert core.handle(cmd, T0) is None
+    assert core.commands.position[i] == -1.0 and core.events == {"commands_applied": 1}
+    out = _ticks(core, 300)[-1]  # 1.5 s
+    assert out.state.q[i] == pytest.approx(-1.0, abs=0.03)
+    assert out.state.origin == cmd.header.trace()  # the state is traced back to its command
+    msg = out.state.message(_header(T0, "sim"))
+    assert isinstance(msg, JointState) and msg.names == list(sim.joints) and len(msg.q) == len(msg.tau) == len(sim.joints)
+    assert out.status.state == "ok" and out.status.message.startswith("rtf=")
+    assert core.handle(_command(5.0, stamp_ns=T0), T0) is None  # beyond the limit: clamped, counted
+    assert core.commands.position[i] == sim.upper[i] and core.events["commands_clamped_values"] == 1
+    assert core.events["commands_applied"] == 2
+
+
+def test_core_drops_out_of_order_commands_and_rejects_invalid_ones(sim):
+    core = SimCore(sim)
+    i = sim.index(ELBOW)
+    assert core.handle(_command(-0.5, stamp_ns=2_000), T0) is None
+    for stale in (_command(-2.0, stamp_ns=1_000), _command(-2.0, stamp_ns=2_000)):  # older, or not newer
+        assert core.handle(stale, T0) is None
+    assert core.events["commands_out_of_order"] == 2 and core.commands.position[i] == -0.5
+    assert core.handle(_command(-0.7, stamp_ns=1_000, source="console"), T0) is None  # per source
+    assert core.commands.position[i] == -0.7
+    nan = _command(-0.3, stamp_ns=9_000)
+    msgspec.structs.force_setattr(nan, "position", [float("nan")])  # (the bus's decoder refuses NaN too)
+    for bad in (nan, _command(0.0, stamp_ns=9_000, name="no_such_joint")):
+        r = core.handle(bad, T0)
+        assert r is not None and (r.counter, r.topic) == ("commands_rejected", "robot/command")
+        assert isinstance(r.error, CommandError)
+    assert core.events["commands_rejected"] == 2 and core.commands.position[i] == -0.7
+    assert core.handle(_command(-0.2, stamp_ns=3_000), T0) is None  # a rejected stamp does not count as seen
+    assert core.commands.position[i] == -0.2
+    assert core.events["commands_applied"] == 3
+    assert core.counters()["commands_rejected"] == 2
+
+
+def test_core_holds_when_the_command_stream_goes_stale(sim):
+    core = SimCore(sim, SimSettings(command_timeout_s=0.2))
+    core.handle(_command(-1.0, stamp_ns=T0), T0)
+    outs = _ticks(core, 60)  # 0.3 s
+    assert [o.status.state for o in outs[:40]] == ["ok"] * 40
+    held = outs[-1]
+    assert held.status.state == "degraded" and held.status.message.startswith("holding: last joint command 0.")
+    c = core.counters()
+    assert c["holding"] == 1 and c["command_timeouts"] == 1
+    i = sim.index(ELBOW)
+    assert core.commands.position[i] == pytest.approx(outs[40].state.q[i], abs=0.05)  # held where it was
+    now = T0 + 60 * TICK
+    core.handle(_command(-0.5, stamp_ns=now), now)
+    assert core.tick(now).status.state == "ok" and core.counters()["holding"] == 0
+
+
+def test_core_applies_hand_commands_and_pushes_and_rejects_bad_ones(scene):
+    core = SimCore(scene)
+    assert core.handle(HandCommand(header=_header(T0), side="left", action="close"), T0) is None
+    g = scene.hands["left"].index[0]
+    assert core.commands.position[g] == scene.hands["left"].closed[0]
+    r = core.handle(HandCommand(header=_header(T0), side="middle", action="close"), T0)
+    assert (r.counter, r.topic) == ("hand_commands_rejected", "robot/hands")
+    push = ExternalWrench(header=_header(T0), body="gripper_left_base_link", force=[20.0, 0.0, 0.0], duration_s=1.0)
+    assert core.handle(push, T0) is None
+    r = core.handle(ExternalWrench(header=_header(T0), body="no_such_link", force=[1.0, 0.0, 0.0]), T0)
+    assert (r.counter, r.topic) == ("wrenches_rejected", "sim/wrench")
+    assert core.events == {"hand_commands_applied": 1, "hand_commands_rejected": 1, "wrenches_applied": 1,
+                           "wrenches_rejected": 1}
+    out = _ticks(core, 2)[0]
+    assert out.contacts is not None and out.contacts.applied == ["gripper_left_base_link"]
+    with pytest.raises(TypeError):
+        core.handle(JointState(header=_header(T0), names=[], q=[], qd=[], tau=[]), T0)
+
+
+def test_core_paces_the_physics_to_wall_time_times_speed(sim):
+    core = SimCore(sim, SimSettings(speed=2.0))
+    steps = [o.steps for o in _ticks(core, 4)]
+    assert steps == [0, 10, 10, 10]  # 1 kHz physics at twice real time: 10 steps per 5 ms tick
+    out = core.tick(T0 + 4 * TICK + 2 * TICK // 5)  # a tick 2 ms late still reports when its state was due
+    assert out.steps == 14 and out.state.sample_ns == pytest.approx(T0 + 4 * TICK + 2 * TICK // 5, abs=250_000)
+    assert core.sim.time == pytest.approx(0.044)
+    late = core.tick(T0 + 10**9)  # 1 s stall: at most max_lag (0.25 s) simulated, counted
+    assert late.steps == 250 and core.counters()["lag_drops"] == 1
+
+
+def test_core_free_runs_for_its_share_of_each_tick(sim):
+    clock = Clock(step=0.0015)  # 1.5 ms per look at the clock
+    core = SimCore(sim, SimSettings(speed=0.0), clock=clock)
+    out = core.tick(T0)
+    # budget 0.8 / 200 Hz = 4 ms: two looks before the deadline, one chunk of 10 steps each
+    assert out.steps == 20 and out.state.sample_ns is None  # no schedule: no sample time
+    assert core.counters()["physics_steps"] == 20
+    assert core.tick(T0 + TICK).steps == 20 and core.rtf.value() > 0
+
+
+def test_core_reports_contacts_at_their_rate_and_snapshots_on_request(scene):
+    core = SimCore(scene, SimSettings(state_hz=200.0, contacts_hz=20.0))
+    outs = _ticks(core, 21)
+    assert [k for k, o in enumerate(outs) if o.contacts is not None] == [0, 10, 20]
+    assert all(o.snapshot is None for o in outs)
+    report = outs[20].contacts.message(_header(T0, "sim"))
+    assert isinstance(report, ContactReport) and [o.name for o in report.objects] == ["cube", "can", "ball"]
+    assert report.applied == [] and not any(c.body.startswith("gripper") for c in report.contacts)
+    snap = SimCore(scene, SimSettings(snapshots=True)).tick(T0).snapshot
+    assert snap is not None and snap.qpos.shape == (scene.model.nq,) and snap.time == 0.0
+    with pytest.raises(ValueError, match="rates must be positive"):
+        SimSettings(contacts_hz=0.0)

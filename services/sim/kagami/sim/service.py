@@ -2,7 +2,8 @@
 
 Subscribes to joint commands, hand commands and external pushes; steps the physics at 1 kHz with
 one position control unit per joint, paced to real time (or ``--speed``); publishes the joint state
-at 200 Hz and ground-truth contacts at 20 Hz. See services/sim/README.md.
+at 200 Hz and ground-truth contacts at 20 Hz. The per-tick logic is :mod:`kagami.sim.core`; this
+module wires it to the bus (and renders camera images on their own loop). See services/sim/README.md.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import os
 import sys
 import threading
-import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,22 +20,16 @@ from .camera import VIEWS, Camera, write_png  # first: sets MUJOCO_GL=egl (if un
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, JointCommand, JointState,
-                             ObjectPose, Trace)
+from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
-from .command import CommandError, CommandState, closure_of, hand_targets, validate_command
-from .contacts import object_poses, robot_contacts
+from .core import Input, SimCore, SimSettings, Snapshot
 from .model import build_model
-from .pacing import Pacer, RealTimeFactor
-from .physics import Simulator
 
-FREE_RUN_BUDGET = 0.8
-"""Free-running: fraction of each tick spent stepping (the rest publishes and sleeps)."""
-FREE_RUN_CHUNK = 10
 INBOX = 1000
+"""Inputs queued between two ticks (beyond, the oldest are dropped and counted)."""
 
 
 @dataclass(frozen=True)
@@ -57,14 +51,23 @@ class SimConfig:
     camera_height: int = opt(240, "rendered image height, pixels")
 
 
+def settings(cfg: SimConfig) -> SimSettings:
+    """Service options -> core settings (validated)."""
+    if not cfg.physics_hz > 0:
+        raise ValueError("rates must be positive")
+    s = SimSettings(state_hz=cfg.state_hz, contacts_hz=cfg.contacts_hz, command_timeout_s=cfg.command_timeout_s,
+                    speed=cfg.speed, snapshots=cfg.camera_hz > 0)
+    if cfg.state_hz > cfg.physics_hz:
+        raise ValueError("--state-hz cannot exceed --physics-hz")
+    return s
+
+
 class SimService:
-    """Wiring of the pure simulation core to the bus (one loop thread owns the simulator)."""
+    """Wiring of :class:`SimCore` to the bus: handlers queue inputs, the rate loop runs the tick
+    (one loop thread owns the simulation), a second loop renders the camera images."""
 
     def __init__(self, node: Node, cfg: SimConfig) -> None:
-        if not (cfg.physics_hz > 0 and cfg.state_hz > 0 and cfg.contacts_hz > 0):
-            raise ValueError("rates must be positive")
-        if cfg.state_hz > cfg.physics_hz:
-            raise ValueError("--state-hz cannot exceed --physics-hz")
+        core_settings = settings(cfg)
         from kagami.retarget.profile import ProfileError, load_profile
 
         try:
@@ -75,16 +78,8 @@ class SimService:
         self.cfg = cfg
         self.sim_model = build_model(profile, scene=cfg.scene, timestep=1.0 / cfg.physics_hz,
                                      passive=cfg.passive, self_collision=cfg.self_collision)
-        self.sim = Simulator(self.sim_model)
-        self.commands = CommandState(self.sim_model, cfg.command_timeout_s)
-        self.pacer = Pacer(self.sim.dt, cfg.speed)
-        self.rtf = RealTimeFactor()
-        self.contact_every = max(1, round(cfg.state_hz / cfg.contacts_hz))
-        self.inbox: deque[object] = deque(maxlen=INBOX)
-        self.origin: Trace | None = None
-        self.last_stamp: dict[str, int] = {}
-        self.ticks = 0
-        self.names = list(self.sim_model.joints)
+        self.core = SimCore(self.sim_model, core_settings)
+        self.inbox: deque[Input] = deque(maxlen=INBOX)
         self.state_pub = node.publisher("robot/state", JointState)
         self.contacts_pub = node.publisher("sim/contacts", ContactReport, express=False)
         node.subscribe("robot/command", JointCommand, self._enqueue)
@@ -93,11 +88,11 @@ class SimService:
         node.add_counters(self.counters)
         node.rate_loop(cfg.state_hz, self.tick, name="sim")
         self.camera_frames = 0
-        self._snapshot: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._snapshot: Snapshot | None = None
         self._snap_lock = threading.Lock()
         if cfg.camera_hz > 0:
             self._setup_camera(cfg)
-        node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.names),
+        node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.core.names),
                                             "self_pairs": len(self.sim_model.self_pairs),
                                             "scene": cfg.scene, "speed": cfg.speed})
 
@@ -121,7 +116,7 @@ class SimService:
         if snap is None or self._camera_failed:
             return
         data = self._camera_data
-        data.qpos[:], data.qvel[:], data.time = snap
+        data.qpos[:], data.qvel[:], data.time = snap.qpos, snap.qvel, snap.time
         mujoco.mj_forward(self.sim_model.model, data)
         try:
             if self._camera is None:  # the GL context belongs to this thread
@@ -143,101 +138,28 @@ class SimService:
         os.replace(tmp, self.camera_dir / name)
 
     # -------------------------------------------------------------- input (Zenoh threads)
-    def _enqueue(self, msg: object) -> None:
+    def _enqueue(self, msg: Input) -> None:
         if len(self.inbox) == self.inbox.maxlen:
             self.node.metrics.count("inbox_overflow")
         self.inbox.append(msg)
 
     # -------------------------------------------------------------- the loop (one thread)
-    def _handle(self, msg: object, wall: float) -> None:
-        m = self.node.metrics
-        if isinstance(msg, JointCommand):
-            src, stamp = msg.header.source, msg.header.stamp_ns
-            if stamp <= self.last_stamp.get(src, -1):
-                m.count("commands_out_of_order")
-                return
-            try:
-                targets = validate_command(self.sim_model, msg.names, msg.position, msg.velocity)
-            except CommandError as exc:
-                self.node.count_error("commands_rejected", "robot/command", exc)
-                return
-            self.last_stamp[src] = stamp
-            if targets.clamped:
-                m.count("commands_clamped_values", targets.clamped)
-            self.commands.apply(targets, wall)
-            self.origin = msg.header.trace()
-            m.count("commands_applied")
-        elif isinstance(msg, HandCommand):
-            try:
-                targets = hand_targets(self.sim_model, msg.side, closure_of(msg.action, msg.closure))
-            except CommandError as exc:
-                self.node.count_error("hand_commands_rejected", "robot/hands", exc)
-                return
-            self.commands.apply(targets, joint_command=False)
-            m.count("hand_commands_applied")
-        elif isinstance(msg, ExternalWrench):
-            try:
-                self.sim.push(msg.body, np.array(msg.force), np.array(msg.torque), msg.duration_s)
-            except (KeyError, ValueError) as exc:
-                self.node.count_error("wrenches_rejected", "sim/wrench", exc)
-                return
-            m.count("wrenches_applied")
-
     def tick(self, now_ns: int) -> None:
-        wall = now_ns / 1e9
         while self.inbox:
-            self._handle(self.inbox.popleft(), wall)
-        q, _, _ = self.sim.state()
-        holding = self.commands.check(wall, q)
-        self.sim.set_targets(self.commands.position, self.commands.velocity)
-        if self.pacer.free:
-            deadline = time.monotonic() + FREE_RUN_BUDGET / self.cfg.state_hz
-            while time.monotonic() < deadline:
-                self.sim.advance(FREE_RUN_CHUNK)
-        else:
-            self.sim.advance(self.pacer.steps_due(wall, self.sim.time))
-        self.rtf.add(time.monotonic(), self.sim.time)
-        if self.cfg.camera_hz > 0:
+            rejected = self.core.handle(self.inbox.popleft(), now_ns)
+            if rejected is not None:  # counted by the core; count_error adds the per-topic count and the log
+                self.node.count_error(rejected.counter, rejected.topic, rejected.error)
+        out = self.core.tick(now_ns)
+        if out.snapshot is not None:
             with self._snap_lock:
-                self._snapshot = (self.sim.data.qpos.copy(), self.sim.data.qvel.copy(), self.sim.time)
-        self._publish_state()
-        if self.ticks % self.contact_every == 0:
-            self._publish_contacts()
-        self.ticks += 1
-        self._report(wall, holding)
-
-    def _publish_state(self) -> None:
-        q, qd, tau = self.sim.state()
-        wall = self.pacer.wall_at(self.sim.time)  # the state's simulated time on the monotonic clock
-        self.state_pub.put(JointState(header=self.state_pub.header(self.origin), names=self.names,
-                                      q=q.tolist(), qd=qd.tolist(), tau=tau.tolist(),
-                                      sample_ns=None if wall is None else max(0, int(wall * 1e9))))
-
-    def _publish_contacts(self) -> None:
-        data = self.sim.data
-        contacts = [Contact(body=c.body, other=c.other, force=list(c.force), position=list(c.position))
-                    for c in robot_contacts(self.sim_model, data)]
-        objects = [ObjectPose(name=o.name, position=list(o.position), quaternion=list(o.quaternion))
-                   for o in object_poses(self.sim_model, data)]
-        self.contacts_pub.put(ContactReport(header=self.contacts_pub.header(), contacts=contacts,
-                                            applied=self.sim.applied(), objects=objects))
-
-    def _report(self, wall: float, holding: bool) -> None:
-        rtf = self.rtf.value()
-        if holding:
-            age = self.commands.age(wall) or 0.0
-            self.node.state = "degraded"
-            self.node.message = f"holding: last joint command {age:.2f} s ago; rtf={rtf:.2f}"
-        else:
-            self.node.state = "ok"
-            self.node.message = f"rtf={rtf:.2f} sim_time={self.sim.time:.1f}s"
+                self._snapshot = out.snapshot
+        self.state_pub.put(out.state.message(self.state_pub.header(out.state.origin)))
+        if out.contacts is not None:
+            self.contacts_pub.put(out.contacts.message(self.contacts_pub.header()))
+        self.node.state, self.node.message = out.status.state, out.status.message
 
     def counters(self) -> dict[str, int]:
-        return {"rtf_percent": int(round(100 * self.rtf.value())), "sim_time_ms": int(1000 * self.sim.time),
-                "physics_steps": self.sim.steps, "holding": int(self.commands.holding),
-                "command_timeouts": self.commands.timeouts, "lag_drops": self.pacer.lag_drops,
-                "instabilities": self.sim.instabilities, "wrenches_capped": self.sim.wrenches.capped,
-                "camera_frames": self.camera_frames}
+        return {**self.core.counters(), "camera_frames": self.camera_frames}
 
 
 def setup(node: Node, cfg: SimConfig) -> SimService:
