@@ -15,10 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kagami.retarget import cclik
+from kagami.retarget import weights as wt
 from kagami.retarget.cclik import CCLIK, Target
 from kagami.retarget.clip import retarget_track
 from kagami.retarget.collision import all_distances
-from kagami.retarget.native import NATIVE_ERROR, NativeCCLIK, make_solver
+from kagami.retarget.native import NATIVE_ERROR, NativeCCLIK, make_solver, native_setup
 from kagami.retarget.profile import build_model, load_profile
 
 DT = 0.005
@@ -35,6 +37,26 @@ def talos():
 
 def test_the_compiled_step_is_installed():
     assert NATIVE_ERROR is None, NATIVE_ERROR
+
+
+def test_the_compiled_step_takes_its_constants_from_python_and_refuses_a_setup_without_them(talos):
+    from kagami.retarget_native import _cclik
+    s = NativeCCLIK(talos)
+    setup, g, coll = s._native.setup, s.gains, talos.profile.collision
+    assert (setup.min_distance, setup.switch_tie) == (wt.MIN_DISTANCE, wt.SWITCH_TIE)
+    assert (setup.guard_tolerance, setup.guard_overshoot, setup.band_tolerance, setup.min_gradient_norm2,
+            setup.guard_slides, tuple(setup.guard_shrink)) == (cclik.GUARD_TOLERANCE, cclik.GUARD_OVERSHOOT,
+                                                               cclik.BAND_TOLERANCE, cclik.MIN_GRADIENT_NORM2,
+                                                               cclik.GUARD_SLIDES, cclik.GUARD_SHRINK)
+    assert (setup.kp, setup.damping, setup.selection_hold_weight) == (g.kp, g.damping, g.selection_hold_weight)
+    assert (setup.activation_distance, setup.safety_margin) == (coll.activation_distance, coll.safety_margin)
+    assert setup.ik == s.ik.tolist() and np.array_equal(setup.lo_clamp, s.lo_clamp)
+    texts = talos.model.saveToString(), talos.collision_model.saveToString()
+    unset = native_setup(s)
+    unset.switch_tie = float("nan")
+    with pytest.raises(ValueError, match="must be set"):
+        _cclik.Step(*texts, unset)
+    assert _cclik.Step(*texts, native_setup(s)).n_pairs == s.collision.n_pairs
 
 
 def random_posture(robot, rng, clearance=0.015):

@@ -51,6 +51,19 @@ try:
 except ImportError:  # pragma: no cover - other numpy layouts
     _solve = np.linalg.solve
 
+GUARD_TOLERANCE = 1e-9
+"""m: a pair ending less than this below its floor does not violate it (rounding of the exact distance)."""
+GUARD_OVERSHOOT = 2e-4
+"""m: a slide aims this far beyond a violated floor (the distance gradient is a linearization)."""
+GUARD_SLIDES = 3
+"""Slides tried (each followed by an exact check) before the step is shrunk."""
+GUARD_SHRINK = (0.5, 0.2, 0.05)
+"""Scales of the (slid) step tried in turn before holding."""
+BAND_TOLERANCE = 1e-12
+"""rad: a joint this close to its limits band counts as at the limit (it cannot help a slide)."""
+MIN_GRADIENT_NORM2 = 1e-12
+"""A violating pair's distance gradient with a squared norm below this gives no slide direction."""
+
 
 @dataclass(frozen=True, eq=False)
 class Target:
@@ -346,7 +359,7 @@ class CCLIK:
         candidates = np.flatnonzero(lb < act)
         dist, found = self.collision.scan(self.check_data, candidates, act)
         lb[candidates] = dist
-        bad = np.flatnonzero(found.distance < floor[found.pairs] - 1e-9)
+        bad = np.flatnonzero(found.distance < floor[found.pairs] - GUARD_TOLERANCE)
         return found, (_take(found, bad) if len(bad) else EMPTY), lb
 
     def _commit(self, found: NearPairs, lb: np.ndarray) -> None:
@@ -369,10 +382,10 @@ class CCLIK:
         row = {int(k): i for i, k in enumerate(near.pairs)}
         lo_band, hi_band = band
         candidate = q_new
-        for _ in range(3):
+        for _ in range(GUARD_SLIDES):
             ik_step = candidate[self.ik] - self.q[self.ik]
-            at_hi = candidate[self.ik] >= hi_band[self.ik] - 1e-12
-            at_lo = candidate[self.ik] <= lo_band[self.ik] + 1e-12
+            at_hi = candidate[self.ik] >= hi_band[self.ik] - BAND_TOLERANCE
+            at_lo = candidate[self.ik] <= lo_band[self.ik] + BAND_TOLERANCE
             moved = False
             for k, d in zip(bad.pairs.tolist(), bad.distance.tolist()):
                 i = row.get(k)
@@ -380,8 +393,8 @@ class CCLIK:
                     continue
                 gd = dd[i] * ~((dd[i] > 0) & at_hi | (dd[i] < 0) & at_lo)
                 norm2 = float(gd @ gd)
-                if norm2 > 1e-12:
-                    ik_step = ik_step + gd * (floor[k] + 2e-4 - d) / norm2
+                if norm2 > MIN_GRADIENT_NORM2:
+                    ik_step = ik_step + gd * (floor[k] + GUARD_OVERSHOOT - d) / norm2
                     moved = True
             if not moved:
                 break
@@ -394,7 +407,7 @@ class CCLIK:
                 return candidate, True
         # 2. shrink the (slid) step; zero (hold) always satisfies the guard
         step = candidate - self.q
-        for scale in (0.5, 0.2, 0.05):
+        for scale in GUARD_SHRINK:
             trial = self.q + scale * step
             found, bad, lb = self._check(trial, floor)
             if not len(bad):

@@ -3,7 +3,9 @@
 :class:`NativeCCLIK` is a :class:`~kagami.retarget.cclik.CCLIK` whose :meth:`step` runs in C++
 (``services/retarget/native/src/cclik.cpp``): the same equations (Eqs. 1-18), the same safety guard,
 in the same order, on the same model and convex geometry, about 2.5 times faster. Everything else
-(setup, speech selection and latching, positions, counters) is the Python class's own. The Python
+(setup, speech selection and latching, positions, counters) is the Python class's own: the C++ gets
+the constant problem (index sets, limits, masks, gains) and the Python CCLIK's constants once, as a
+named ``Setup`` (:func:`native_setup`), and returns each step as a named ``Outcome``. The Python
 step stays the reference: tests check that both give the same postures on real clips.
 
 :func:`make_solver` picks the backend: ``"native"`` (error when the extension cannot be loaded),
@@ -20,6 +22,8 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from . import cclik
+from . import weights as wt
 from .cclik import CCLIK, StepResult, Target
 from .collision import NearPairs
 from .model import RobotModel
@@ -52,24 +56,9 @@ class NativeCCLIK(CCLIK):
         if _cclik is None:
             raise RuntimeError(f"the compiled CCLIK step (kagami-retarget-native) is not available: {NATIVE_ERROR}")
         super().__init__(robot, gains)
-        g, coll, col = self.gains, self.profile.collision, self.collision
         self._task_index = {t.name: i for i, t in enumerate(self.tasks)}
-        u8 = np.uint8
-        self._native = _cclik.Step(
-            robot.model.saveToString(), robot.collision_model.saveToString(),
-            ik=self.ik.astype(np.int64), lo_ik=self.lo_ik, hi_ik=self.hi_ik,
-            lo_clamp=np.ascontiguousarray(self.lo_clamp), hi_clamp=np.ascontiguousarray(self.hi_clamp),
-            vmax_ik=self.vmax_ik.astype(float),
-            task_frame=np.array([t.frame_id for t in self.tasks], dtype=np.int64),
-            task_position=np.array([t.position for t in self.tasks], dtype=u8),
-            task_orientation=np.array([t.orientation for t in self.tasks], dtype=u8),
-            task_weight=np.array([t.weight for t in self.tasks], dtype=float),
-            chain=np.array([self.chain[t.name] for t in self.tasks], dtype=u8).reshape(len(self.tasks), len(self.ik)),
-            support_cols=np.ascontiguousarray(col.support_cols, dtype=u8), joint_of=col.joint_of.astype(np.int64),
-            motion=np.ascontiguousarray(col.motion, dtype=float).reshape(col.n_pairs, self.model.nv),
-            damping=g.damping, kp=g.kp, kp_orientation=g.kp_orientation, rho=g.rho, alpha=g.alpha, beta=g.beta,
-            selection_hold_weight=g.selection_hold_weight, collision_enabled=coll.enabled,
-            activation_distance=coll.activation_distance, safety_margin=coll.safety_margin)
+        self._native = _cclik.Step(robot.model.saveToString(), robot.collision_model.saveToString(),
+                                   native_setup(self))
         self._native.reset(np.ascontiguousarray(self.q))
 
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -82,10 +71,10 @@ class NativeCCLIK(CCLIK):
         the same next step. For comparing the two steps."""
         ex = other.exact_at_q
         f = np.ascontiguousarray
+        exact = _cclik.Near(ex.pairs.astype(np.int64), f(ex.distance), f(ex.p_a).reshape(-1, 3),
+                            f(ex.p_b).reshape(-1, 3), f(ex.normal).reshape(-1, 3))
         self._native.set_state(f(other.q), f(other.qd), f(other.prev_grad_h), f(other.prev_grad_f),
-                               other.prev_near.astype(np.int64), f(other.lower_bound), ex.pairs.astype(np.int64),
-                               f(ex.distance), f(ex.p_a).reshape(-1, 3), f(ex.p_b).reshape(-1, 3),
-                               f(ex.normal).reshape(-1, 3), bool(other.covered))
+                               other.prev_near.astype(np.int64), f(other.lower_bound), exact, bool(other.covered))
         self.q, self.qd = other.q.copy(), other.qd.copy()
         self.selected, self.latched = other.selected, {k: v.copy() for k, v in other.latched.items()}
 
@@ -109,21 +98,50 @@ class NativeCCLIK(CCLIK):
             head_val = np.array(list(head.values()), dtype=float)
         else:
             head_idx, head_val = _NO_INT, _NO_FLOAT
-        (q, qd, qdd, w, pairs, dist, p_a, p_b, normal, err, clamped, velocity_scaled, guard_acted, held,
-         min_after) = self._native.step(np.array([self._task_index[t.name] for t in tasks], dtype=np.int64),
-                                        p_d, v_d, has_v, -1 if selected is None else self._task_index[selected],
-                                        head_idx, head_val, float(dt))
+        o = self._native.step(np.array([self._task_index[t.name] for t in tasks], dtype=np.int64), p_d, v_d, has_v,
+                              -1 if selected is None else self._task_index[selected], head_idx, head_val, float(dt))
         c = self.counters
-        c.limit_clamps += clamped
-        c.velocity_scaled += velocity_scaled
-        c.collision_guard_acts += guard_acted
-        c.nonfinite_holds += held
+        c.limit_clamps += o.clamped
+        c.velocity_scaled += o.velocity_scaled
+        c.collision_guard_acts += o.guard_acted
+        c.nonfinite_holds += o.held
+        q, qd, near = o.q, o.qd, o.near
         self.q, self.qd = q, qd
-        errors = {t.name: float(e) for t, e in zip(tasks, err.tolist()) if t.position}
-        return StepResult(q=q.copy(), qd=qd, qdd=qdd, weights=w, near=NearPairs(pairs, dist, p_a, p_b, normal),
-                          pair_names=self.collision.names, clamped=clamped, velocity_scaled=velocity_scaled,
-                          guard_acted=guard_acted, held=held, errors=errors, min_distance_after=min_after,
-                          elapsed_s=time.perf_counter() - t_start)
+        errors = {t.name: float(e) for t, e in zip(tasks, o.errors.tolist()) if t.position}
+        return StepResult(q=q.copy(), qd=qd, qdd=o.qdd, weights=o.weights,
+                          near=NearPairs(near.pairs, near.distance, near.p_a, near.p_b, near.normal),
+                          pair_names=self.collision.names, clamped=o.clamped, velocity_scaled=o.velocity_scaled,
+                          guard_acted=o.guard_acted, held=o.held, errors=errors,
+                          min_distance_after=o.min_distance_after, elapsed_s=time.perf_counter() - t_start)
+
+
+def native_setup(solver: CCLIK) -> _cclik.Setup:
+    """The compiled step's constant problem: ``solver``'s index sets, limits, masks and motion bound,
+    its gains and collision settings, and the CCLIK constants of :mod:`.weights` and :mod:`.cclik`."""
+    g, coll, col, tasks = solver.gains, solver.profile.collision, solver.collision, solver.tasks
+    u8 = np.uint8
+    s = _cclik.Setup()
+    s.ik = solver.ik.tolist()
+    s.lo_ik, s.hi_ik = solver.lo_ik, solver.hi_ik
+    s.lo_clamp, s.hi_clamp = solver.lo_clamp, solver.hi_clamp
+    s.vmax_ik = solver.vmax_ik.astype(float)
+    s.task_frame = [t.frame_id for t in tasks]
+    s.task_position = [int(t.position) for t in tasks]
+    s.task_orientation = [int(t.orientation) for t in tasks]
+    s.task_weight = [float(t.weight) for t in tasks]
+    s.chain = np.array([solver.chain[t.name] for t in tasks], dtype=u8).reshape(len(tasks), len(solver.ik))
+    s.support_cols = np.asarray(col.support_cols, dtype=u8)
+    s.joint_of = col.joint_of.tolist()
+    s.motion = np.asarray(col.motion, dtype=float).reshape(col.n_pairs, solver.model.nv)
+    s.damping, s.kp, s.kp_orientation = g.damping, g.kp, g.kp_orientation
+    s.rho, s.alpha, s.beta, s.selection_hold_weight = g.rho, g.alpha, g.beta, g.selection_hold_weight
+    s.collision_enabled = coll.enabled
+    s.activation_distance, s.safety_margin = coll.activation_distance, coll.safety_margin
+    s.min_distance, s.switch_tie = wt.MIN_DISTANCE, wt.SWITCH_TIE
+    s.guard_tolerance, s.guard_overshoot = cclik.GUARD_TOLERANCE, cclik.GUARD_OVERSHOOT
+    s.band_tolerance, s.min_gradient_norm2 = cclik.BAND_TOLERANCE, cclik.MIN_GRADIENT_NORM2
+    s.guard_slides, s.guard_shrink = cclik.GUARD_SLIDES, list(cclik.GUARD_SHRINK)
+    return s
 
 
 def make_solver(robot: RobotModel, backend: Backend | str = "auto", gains: Gains | None = None) -> CCLIK:

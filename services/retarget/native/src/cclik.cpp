@@ -19,25 +19,21 @@
 namespace kagami {
 
 namespace {
-constexpr double kMinDistance = 1e-4;  // weights.MIN_DISTANCE
-
 // weights.joint_limit_gradient (Eq. 7)
 double joint_limit_gradient(double q, double lo, double hi) {
   const double r = hi - lo, a = hi - q, b = q - lo;
   return r * r * (2.0 * q - hi - lo) / (4.0 * a * a * b * b);
 }
 
-constexpr double kSwitchTie = 1e-9;  // weights.SWITCH_TIE
-
-// weights.switched_weights (Eqs. 8 and 11)
-double switched(double g, double prev) {
+// weights.switched_weights (Eqs. 8 and 11), ``tie``: weights.SWITCH_TIE
+double switched(double g, double prev, double tie) {
   const double mag = std::abs(g), before = std::abs(prev);
-  return mag - before >= -kSwitchTie * before ? 1.0 + mag : 1.0;
+  return mag - before >= -tie * before ? 1.0 + mag : 1.0;
 }
 
-// weights.collision_potential_derivative (Eq. 13)
-double collision_potential_derivative(double d, double rho, double alpha, double beta) {
-  d = std::max(d, kMinDistance);
+// weights.collision_potential_derivative (Eq. 13), ``min_distance``: weights.MIN_DISTANCE
+double collision_potential_derivative(double d, double rho, double alpha, double beta, double min_distance) {
+  d = std::max(d, min_distance);
   return -rho * std::exp(-alpha * d) * std::pow(d, -beta) * (beta / d + alpha);
 }
 }  // namespace
@@ -86,6 +82,12 @@ Step::Step(const std::string& model_text, const std::string& geometry_text, Setu
   need(s_.support_cols.rows() == model_.njoints && s_.support_cols.cols() == n_, "support mask shape");
   need(s_.joint_of.size() == geom_.geometryObjects.size(), "joint_of size");
   need(s_.motion.rows() == n_pairs() && s_.motion.cols() == nv, "motion bound shape");
+  for (double c : {s_.damping, s_.kp, s_.kp_orientation, s_.rho, s_.alpha, s_.beta, s_.selection_hold_weight,
+                   s_.activation_distance, s_.safety_margin, s_.min_distance, s_.switch_tie, s_.guard_tolerance,
+                   s_.guard_overshoot, s_.band_tolerance, s_.min_gradient_norm2})
+    need(std::isfinite(c), "every gain, distance and tolerance must be set (finite)");
+  need(s_.guard_slides >= 0, "guard_slides must be set (>= 0)");
+  for (double scale : s_.guard_shrink) need(scale > 0.0 && scale < 1.0, "guard_shrink scales must be in (0, 1)");
   data_ = std::make_unique<pinocchio::Data>(model_);
   check_data_ = std::make_unique<pinocchio::Data>(model_);
   gdata_ = std::make_unique<pinocchio::GeometryData>(geom_);
@@ -135,7 +137,7 @@ void Step::set_state(const Vec& q, const Vec& qd, const Vec& prev_grad_h, const 
 }
 
 // CCLIK._task_velocity and jacobian.task_jacobian (Eqs. 1-5), with the profile's row weights
-void Step::task_rows(const Request& r, Mat& J, Vec& b, std::vector<double>& errors) {
+void Step::task_rows(const Request& r, Mat& J, Vec& b, Vec& errors) {
   int rows = 0;
   bool weighted = false;
   for (int t : r.tasks) {
@@ -144,7 +146,7 @@ void Step::task_rows(const Request& r, Mat& J, Vec& b, std::vector<double>& erro
   }
   J.resize(rows, n_);
   b.resize(rows);
-  errors.assign(r.tasks.size(), std::numeric_limits<double>::quiet_NaN());
+  errors = Vec::Constant(static_cast<Eigen::Index>(r.tasks.size()), std::numeric_limits<double>::quiet_NaN());
   int row = 0;
   for (std::size_t k = 0; k < r.tasks.size(); ++k) {
     const int t = r.tasks[k], f = s_.task_frame[t];
@@ -224,9 +226,10 @@ void Step::collision_weights(const Near& near, Mat& dd, Mat& w_col) {
   }
   Mat grad_f(k, n_);
   for (int p = 0; p < k; ++p)
-    grad_f.row(p) = collision_potential_derivative(near.distance[p], s_.rho, s_.alpha, s_.beta) * dd.row(p);
+    grad_f.row(p) = collision_potential_derivative(near.distance[p], s_.rho, s_.alpha, s_.beta, s_.min_distance) *
+                     dd.row(p);
   for (int p = 0; p < k; ++p)  // the previous step's ∇f of the pair (zero if it was not near)
-    for (int c = 0; c < n_; ++c) w_col(p, c) = switched(grad_f(p, c), prev_grad_f_(near.pairs[p], c));
+    for (int c = 0; c < n_; ++c) w_col(p, c) = switched(grad_f(p, c), prev_grad_f_(near.pairs[p], c), s_.switch_tie);
   for (int q : prev_near_) prev_grad_f_.row(q).setZero();
   for (int p = 0; p < k; ++p) prev_grad_f_.row(near.pairs[p]) = grad_f.row(p);
   prev_near_ = near.pairs;
@@ -244,7 +247,7 @@ void Step::check(const Vec& q, const Vec& floor, Near& found, Near& bad, Vec& lb
   for (std::size_t i = 0; i < candidates.size(); ++i) lb[candidates[i]] = dist[i];
   bad.clear();
   for (std::size_t i = 0; i < found.size(); ++i)
-    if (found.distance[i] < floor[found.pairs[i]] - 1e-9)
+    if (found.distance[i] < floor[found.pairs[i]] - s_.guard_tolerance)
       bad.push(found.pairs[i], found.distance[i], found.p_a[i], found.p_b[i], found.normal[i]);
 }
 
@@ -273,14 +276,14 @@ Vec Step::guard(const Vec& q_new, const Near& near, const Mat& dd, const Vec& ba
   }
   acted = true;
   Vec candidate = q_new;
-  for (int iter = 0; iter < 3; ++iter) {
+  for (int iter = 0; iter < s_.guard_slides; ++iter) {
     Vec ik_step(n_);
     std::vector<bool> at_hi(n_), at_lo(n_);
     for (int c = 0; c < n_; ++c) {
       const int j = s_.ik[c];
       ik_step[c] = candidate[j] - q_[j];
-      at_hi[c] = candidate[j] >= band_hi[j] - 1e-12;
-      at_lo[c] = candidate[j] <= band_lo[j] + 1e-12;
+      at_hi[c] = candidate[j] >= band_hi[j] - s_.band_tolerance;
+      at_lo[c] = candidate[j] <= band_lo[j] + s_.band_tolerance;
     }
     bool moved = false;
     for (std::size_t b = 0; b < bad.size(); ++b) {
@@ -292,8 +295,8 @@ Vec Step::guard(const Vec& q_new, const Near& near, const Mat& dd, const Vec& ba
         gd[c] = ((g > 0 && at_hi[c]) || (g < 0 && at_lo[c])) ? 0.0 : g;
       }
       const double norm2 = gd.dot(gd);
-      if (norm2 > 1e-12) {
-        ik_step += gd * ((floor[k] + 2e-4 - bad.distance[b]) / norm2);
+      if (norm2 > s_.min_gradient_norm2) {
+        ik_step += gd * ((floor[k] + s_.guard_overshoot - bad.distance[b]) / norm2);
         moved = true;
       }
     }
@@ -307,7 +310,7 @@ Vec Step::guard(const Vec& q_new, const Near& near, const Mat& dd, const Vec& ba
     }
   }
   const Vec step = candidate - q_;
-  for (double scale : {0.5, 0.2, 0.05}) {
+  for (double scale : s_.guard_shrink) {
     Vec trial = q_ + scale * step;
     check(trial, floor, found, bad, lb);
     if (bad.size() == 0) {
@@ -347,7 +350,7 @@ Outcome Step::step(const Request& r) {
   Vec w_jl(n_), grad_h(n_);
   for (int i = 0; i < n_; ++i) {
     grad_h[i] = joint_limit_gradient(q_[s_.ik[i]], s_.lo_ik[i], s_.hi_ik[i]);
-    w_jl[i] = switched(grad_h[i], prev_grad_h_[i]);
+    w_jl[i] = switched(grad_h[i], prev_grad_h_[i], s_.switch_tie);
   }
   prev_grad_h_ = grad_h;
 
@@ -401,10 +404,10 @@ Outcome Step::step(const Request& r) {
   q_ = q_new;
   qd_ = out.qd;
   out.q = q_new;
-  out.has_min_after = exact_at_q_.size() > 0;
-  if (out.has_min_after) {
-    out.min_after = exact_at_q_.distance[0];
-    for (double d : exact_at_q_.distance) out.min_after = std::min(out.min_after, d);
+  if (exact_at_q_.size()) {
+    double least = exact_at_q_.distance[0];
+    for (double d : exact_at_q_.distance) least = std::min(least, d);
+    out.min_distance_after = least;
   }
   return out;
 }

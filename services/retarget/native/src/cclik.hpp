@@ -4,11 +4,14 @@
 // The Python class kagami.retarget.cclik.CCLIK is the reference: its docstrings derive every line
 // below, and tests/retarget check that this step gives the same postures on real clips. Everything
 // constant (index sets, limits, chain masks, the broad phase's motion bound) is computed in Python
-// and handed over once; this file holds only the per-step arithmetic.
+// and handed over once, with the Python CCLIK's module constants (tolerances, the guard's schedule):
+// this file holds only the per-step arithmetic, no number of its own.
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,7 +26,11 @@ using Vec = Eigen::VectorXd;
 using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Mask = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-// Constant description of one robot's CCLIK problem (see CCLIK.__init__ in cclik.py).
+// A constant not handed over yet (the step refuses a Setup that still holds one).
+inline constexpr double kUnset = std::numeric_limits<double>::quiet_NaN();
+
+// Constant description of one robot's CCLIK problem (see CCLIK.__init__ in cclik.py) and the Python
+// CCLIK's constants, all set from Python (kagami.retarget.native) before the Step is made.
 struct Setup {
   std::vector<int> ik;          // v indices of the IK joints (n of them)
   Vec lo_ik, hi_ik;             // joint limits of the IK joints (Eq. 7)
@@ -36,9 +43,20 @@ struct Setup {
   Mask support_cols;  // joints x n: IK columns moving each joint
   std::vector<int> joint_of;  // parent joint of each geometry
   Mat motion;         // pairs x nv: distance change per |dq_i| (collision.SelfCollision.motion)
-  double damping, kp, kp_orientation, rho, alpha, beta, selection_hold_weight;
-  bool collision_enabled;
-  double activation_distance, safety_margin;
+  // the profile's gains and collision settings (profile.Gains, profile.CollisionSettings)
+  double damping = kUnset, kp = kUnset, kp_orientation = kUnset, rho = kUnset, alpha = kUnset, beta = kUnset;
+  double selection_hold_weight = kUnset;
+  bool collision_enabled = false;
+  double activation_distance = kUnset, safety_margin = kUnset;
+  // module constants of weights.py and cclik.py (their docstrings say what each means)
+  double min_distance = kUnset;        // weights.MIN_DISTANCE
+  double switch_tie = kUnset;          // weights.SWITCH_TIE
+  double guard_tolerance = kUnset;     // cclik.GUARD_TOLERANCE
+  double guard_overshoot = kUnset;     // cclik.GUARD_OVERSHOOT
+  double band_tolerance = kUnset;      // cclik.BAND_TOLERANCE
+  double min_gradient_norm2 = kUnset;  // cclik.MIN_GRADIENT_NORM2
+  int guard_slides = -1;               // cclik.GUARD_SLIDES
+  std::vector<double> guard_shrink;    // cclik.GUARD_SHRINK
 };
 
 // The pairs checked in one step: indices, distances, nearest points and normals (NearPairs).
@@ -63,14 +81,14 @@ struct Request {
   double dt = 0.005;
 };
 
+// One step's result (CCLIK.step's StepResult, less what Python adds).
 struct Outcome {
   Vec q, qd, qdd, weights;
   Near near;
-  std::vector<double> errors;  // per request task: |p_d - p| (NaN for orientation-only tasks)
+  Vec errors;  // per request task: |p_d - p| (NaN for orientation-only tasks)
   int clamped = 0;
   bool velocity_scaled = false, guard_acted = false, held = false;
-  bool has_min_after = false;
-  double min_after = 0.0;
+  std::optional<double> min_distance_after;  // none when no pair could be under the activation distance
 };
 
 class Step {
@@ -82,11 +100,12 @@ class Step {
   void set_state(const Vec& q, const Vec& qd, const Vec& prev_grad_h, const Mat& prev_grad_f,
                  const std::vector<int>& prev_near, const Vec& lower_bound, const Near& exact_at_q, bool covered);
   Outcome step(const Request& request);
+  const Setup& setup() const { return s_; }
   int n_pairs() const { return static_cast<int>(geom_.collisionPairs.size()); }
 
  private:
   // Eqs. 1-5
-  void task_rows(const Request& r, Mat& J, Vec& b, std::vector<double>& errors);
+  void task_rows(const Request& r, Mat& J, Vec& b, Vec& errors);
   // Eqs. 9-15 per near pair: the ∂d/∂q rows (Eq. 10) and the switched W_COL_j (Eq. 11)
   void collision_weights(const Near& near, Mat& dd, Mat& w_col);
   // exact distances of ``candidates``; details of those < within
