@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from kagami.runtime.config import LOCAL_SERVICES, CommonConfig, env_names
+from kagami.runtime.config import CommonConfig, env_names
+from kagami.runtime.registry import SERVICES
 from kagami.runtime.router import RouterConfig
 
 PUBLIC_BASE = re.compile(r"^(docker\.io/)?(library/)?python:3\.11[\w.-]*$")
@@ -25,12 +26,14 @@ def _services(compose_spec: dict) -> dict[str, dict]:
 
 
 def test_every_stack_service_and_the_router_have_a_container(compose_spec, deploy) -> None:
+    """docker-compose.yml against kagami.runtime.registry: every service, with its module; nothing else
+    but the router."""
     services = _services(compose_spec)
     modules = {name: deploy.service_module(s) for name, s in services.items()}
     assert modules.get("router") == "kagami.runtime.router"
-    for name in LOCAL_SERVICES:
-        assert modules.get(name) == f"kagami.{name}", f"compose service {name!r} must run python -m kagami.{name}"
-    assert set(modules) == {"router", *LOCAL_SERVICES}, f"unexpected compose services: {sorted(modules)}"
+    for s in SERVICES:
+        assert modules.get(s.name) == s.module, f"compose service {s.name!r} must run python -m {s.module}"
+    assert set(modules) == {"router", *(s.name for s in SERVICES)}, f"unexpected compose services: {sorted(modules)}"
 
 
 def test_every_service_builds_from_an_existing_dockerfile_with_a_base_image_argument(compose_spec, deploy) -> None:

@@ -8,6 +8,7 @@ from typing import Literal
 import pytest
 
 from kagami.runtime import config as c
+from kagami.runtime.registry import local_endpoint
 from kagami.runtime.service import parse_service_args
 from kagami.runtime.session import zenoh_config
 
@@ -59,9 +60,9 @@ def test_mutable_default_refused() -> None:
 
 def test_embedded_stack_defaults() -> None:
     zc = zenoh_config(c.ZenohConfig(), "sync")
-    assert c.local_endpoint("sync") in zc.get_json("listen/endpoints")
+    assert local_endpoint("sync") in zc.get_json("listen/endpoints")
     connect = zc.get_json("connect/endpoints")
-    assert c.local_endpoint("sync") not in connect and c.local_endpoint("sim") in connect
+    assert local_endpoint("sync") not in connect and local_endpoint("sim") in connect
     assert zc.get_json("scouting/multicast/enabled") is False or zc.get_json("scouting/multicast/enabled") == "false"
     with pytest.raises(ValueError, match="--connect"):
         zenoh_config(c.ZenohConfig(mode="client"), "sync")

@@ -1,4 +1,4 @@
-"""kagami up: the supervisor restarts crashed services with backoff, retires unimplemented ones,
+"""kagami up: the supervisor restarts crashed services with backoff, retires misconfigured ones,
 and the whole command stops cleanly on SIGINT."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 import time
 
 from kagami.cli.up import Child, Supervisor, service_command
-from kagami.runtime.harness import free_port
+from support.harness import free_port
 
 
 def _run_until(sup: Supervisor, pred, timeout: float = 30.0) -> None:
@@ -29,12 +29,10 @@ def test_crash_is_restarted_with_growing_backoff() -> None:
     sup.shutdown()
 
 
-def test_not_implemented_and_usage_errors_are_not_restarted() -> None:
-    ni = Child("ni", [sys.executable, "-c", "import sys; sys.exit(3)"])
+def test_usage_errors_are_not_restarted() -> None:
     bad = Child("bad", [sys.executable, "-c", "import sys; sys.exit(2)"])
-    sup = Supervisor([ni, bad])
-    _run_until(sup, lambda: ni.retired and bad.retired)
-    assert ni.retired == "not implemented yet" and ni.restarts == 0
+    sup = Supervisor([bad])
+    _run_until(sup, lambda: bad.retired)
     assert bad.retired == "configuration error" and bad.restarts == 0
 
 

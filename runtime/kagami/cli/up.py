@@ -1,9 +1,9 @@
 """``kagami up``: the embedded local stack, every service its own OS process.
 
 Zenoh runs peer-to-peer on loopback with no router and no multicast: each service listens on its
-own port (7447 + index in LOCAL_SERVICES) and connects to the others. A crashed service is
-restarted with exponential backoff; one that exits 2 (bad configuration) or 3 (not implemented yet)
-is not. Ctrl-C (or SIGTERM) stops every service cleanly.
+own port (7447 + its port index in kagami.runtime.registry) and connects to the others. A crashed
+service is restarted with exponential backoff; one that exits 2 (bad configuration) is not.
+Ctrl-C (or SIGTERM) stops every service cleanly.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from kagami.runtime.config import LOCAL_BASE_PORT, LOCAL_SERVICES, local_endpoint, local_mesh
-from kagami.runtime.service import EXIT_NOT_IMPLEMENTED, EXIT_USAGE
+from kagami.runtime.registry import LOCAL_BASE_PORT, local_endpoint, local_mesh, service, service_names
+from kagami.runtime.service import EXIT_USAGE
 
 BACKOFF_MAX_S = 30.0
 STABLE_S = 30.0
@@ -60,10 +60,10 @@ def _pump(child: Child, stream, out_lock: threading.Lock, on_line) -> None:  # n
     stream.close()
 
 
-def service_command(service: str, base_port: int, extra: Sequence[str]) -> list[str]:
+def service_command(name: str, base_port: int, extra: Sequence[str]) -> list[str]:
     """Command line of one stack service: its own loopback port, connected to all the others."""
-    return [sys.executable, "-m", f"kagami.{service}", "--listen", local_endpoint(service, base_port),
-            "--connect", ",".join(local_mesh(service, base_port)), *extra]
+    return [sys.executable, "-m", service(name).module, "--listen", local_endpoint(name, base_port),
+            "--connect", ",".join(local_mesh(name, base_port)), *extra]
 
 
 class Supervisor:
@@ -107,10 +107,7 @@ class Supervisor:
             for t in c.threads:
                 t.join(1.0)
             c.proc = None
-            if code == EXIT_NOT_IMPLEMENTED:
-                c.retired = "not implemented yet"
-                self.say(f"{c.name}: not implemented yet; not restarted")
-            elif code == EXIT_USAGE:
+            if code == EXIT_USAGE:
                 c.retired = "configuration error"
                 self.say(f"{c.name}: exited with a configuration error (code 2); fix it and run again")
             else:
@@ -155,7 +152,8 @@ class Supervisor:
 def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(prog="kagami up", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", default="", help=f"comma-separated subset of: {', '.join(LOCAL_SERVICES)}")
+    known = service_names()
+    parser.add_argument("--only", default="", help=f"comma-separated subset of: {', '.join(known)}")
     parser.add_argument("--skip", default="", help="comma-separated services not to start")
     parser.add_argument("--robot", default="", help="robot profile/namespace for every service (default: talos)")
     parser.add_argument("--base-port", type=int, default=LOCAL_BASE_PORT,
@@ -163,12 +161,11 @@ def main(argv: Sequence[str]) -> int:
     args = parser.parse_args(list(argv))
     only = [s for s in args.only.split(",") if s]
     skip = {s for s in args.skip.split(",") if s}
-    unknown = [s for s in [*only, *skip] if s not in LOCAL_SERVICES]
+    unknown = [s for s in [*only, *skip] if s not in known]
     if unknown:
-        print(f"kagami up: unknown service(s) {', '.join(unknown)}; known: {', '.join(LOCAL_SERVICES)}",
-              file=sys.stderr)
+        print(f"kagami up: unknown service(s) {', '.join(unknown)}; known: {', '.join(known)}", file=sys.stderr)
         return 2
-    services = [s for s in (only or LOCAL_SERVICES) if s not in skip]
+    services = [s for s in (only or known) if s not in skip]
     extra = ["--robot", args.robot] if args.robot else []
     sup = Supervisor([Child(s, service_command(s, args.base_port, extra)) for s in services])
 

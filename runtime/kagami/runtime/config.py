@@ -21,20 +21,6 @@ from kagami.protocol import DEFAULT_ROBOT
 
 C = TypeVar("C")
 
-LOCAL_BASE_PORT = 7447
-"""The embedded (router-less) stack: service i of :data:`LOCAL_SERVICES` listens on base + i."""
-
-LOCAL_SERVICES: tuple[str, ...] = ("perception", "speech", "sync", "retarget", "servo", "sim", "console")
-
-
-def local_endpoint(service: str, base_port: int = LOCAL_BASE_PORT) -> str:
-    return f"tcp/127.0.0.1:{base_port + LOCAL_SERVICES.index(service)}"
-
-
-def local_mesh(exclude: str | None = None, base_port: int = LOCAL_BASE_PORT) -> tuple[str, ...]:
-    """Endpoints of every service of the embedded stack (to connect to), minus ``exclude``."""
-    return tuple(local_endpoint(s, base_port) for s in LOCAL_SERVICES if s != exclude)
-
 
 def opt(default: Any, help: str, **kw: Any) -> Any:
     """A config field with a default and a help text."""

@@ -28,8 +28,7 @@ C = TypeVar("C")
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
-EXIT_NOT_IMPLEMENTED = 3
-"""Exit code of a service whose issue has not landed yet (``kagami up`` does not restart it)."""
+"""Exit code of a configuration error (``kagami up`` does not restart the service)."""
 
 SHUTDOWN_GRACE_S = 8.0
 """Clean-up longer than this after a stop request is a stall: the thread stacks are dumped to
@@ -101,9 +100,3 @@ def run_service(name: str, config_cls: type[C], setup: Callable[[Node, C], Any],
         node.close()
         watchdog.cancel()
 
-
-def not_implemented(name: str, issue: str, argv: Sequence[str] | None = None) -> int:
-    """Entry point of a service whose issue has not landed: says so and exits with code 3."""
-    parse_service_args(name, None, argv, f"Kagami {name} service (not implemented yet: {issue}).")
-    print(f"kagami-{name}: not implemented yet ({issue}); this entry point publishes nothing.", file=sys.stderr)
-    return EXIT_NOT_IMPLEMENTED

@@ -6,7 +6,8 @@ import json
 
 import zenoh
 
-from .config import LOCAL_SERVICES, ZenohConfig, local_endpoint, local_mesh
+from .config import ZenohConfig
+from .registry import local_endpoint, local_mesh, service_names
 
 
 def zenoh_config(cfg: ZenohConfig, service: str | None = None) -> zenoh.Config:
@@ -21,7 +22,7 @@ def zenoh_config(cfg: ZenohConfig, service: str | None = None) -> zenoh.Config:
     listen = cfg.listen
     if cfg.mode == "peer" and not connect and not listen:
         connect = local_mesh(exclude=service)
-        listen = (local_endpoint(service),) if service in LOCAL_SERVICES else ()
+        listen = (local_endpoint(service),) if service in service_names() else ()
     if cfg.mode == "client" and not connect:
         raise ValueError("client mode needs --connect tcp/HOST:PORT (the router's endpoint)")
     zc.insert_json5("connect/endpoints", json.dumps(list(connect)))
