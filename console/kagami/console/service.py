@@ -15,9 +15,7 @@ import viser
 from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
                              RetargetStatus, ServiceHealth, ServoCommand, ServoStatus, SourceControl, SpeechCommand,
                              TaskFrame, Utterance)
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node, Publisher
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, Publisher, opt, run_service
 
 from . import actions
 from .actions import PushSpec
@@ -90,7 +88,7 @@ class Operator:
                                                      f"for {spec.duration_s:g} s")
 
 
-class Console:
+class ConsoleService:
     """Wires state, scene and panel to the node (created by :func:`setup`)."""
 
     def __init__(self, node: Node, cfg: ConsoleConfig) -> None:
@@ -182,8 +180,8 @@ class Console:
         self.server.stop()
 
 
-def setup(node: Node, cfg: ConsoleConfig) -> Console:
-    return Console(node, cfg)
+def setup(node: Node, cfg: ConsoleConfig) -> ConsoleService:
+    return ConsoleService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:

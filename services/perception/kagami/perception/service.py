@@ -23,9 +23,7 @@ from pathlib import Path
 from typing import Literal
 
 from kagami.protocol import BodyKeypoints, HeadPose, SourceControl
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import EXIT_USAGE, run_service
+from kagami.runtime import EXIT_USAGE, Node, opt, run_service
 
 from . import bvh
 from .headpose import AngleConfig
@@ -75,7 +73,7 @@ def _clip_dir(cfg: PerceptionConfig) -> str:
     return str(_DEV_CLIP_DIR) if _DEV_CLIP_DIR.is_dir() else ""
 
 
-class Perception:
+class PerceptionService:
     """Wires the body player and the head source to Zenoh."""
 
     def __init__(self, node: Node, cfg: PerceptionConfig) -> None:
@@ -234,8 +232,8 @@ class Perception:
             self.head.close()
 
 
-def setup(node: Node, cfg: PerceptionConfig) -> Perception:
-    return Perception(node, cfg)
+def setup(node: Node, cfg: PerceptionConfig) -> PerceptionService:
+    return PerceptionService(node, cfg)
 
 
 def expand_positional(argv: list[str]) -> list[str]:

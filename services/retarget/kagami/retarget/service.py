@@ -16,9 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from kagami.protocol import JointReference, RetargetStatus, TaskFrame
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, run_service
 
 from .model import build_model
 from .native import Backend

@@ -28,7 +28,7 @@ import numpy as np
 
 from kagami.protocol import JointCommand, JointState
 from kagami.runtime import config as cfgmod
-from kagami.runtime.node import Node
+from kagami.runtime import Node
 
 from .identify import excitation, fit_unit
 from .robot import ServoRobot, default_params_path

@@ -17,9 +17,7 @@ from pathlib import Path
 from typing import Literal
 
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, run_service
 
 from .core import CoreConfig, ServoCore
 from .robot import ServoRobot, default_params_path

@@ -64,7 +64,7 @@ def info_main(argv: Sequence[str]) -> int:
 
 
 def push_main(argv: Sequence[str]) -> int:
-    from kagami.runtime.tool import tool_node, tool_parser
+    from kagami.runtime import tool_node, tool_parser
     from kagami.protocol import DecodeError, ExternalWrench, decode, encode
 
     parser = tool_parser("sim push", "Push a robot body of a running sim (publishes an ExternalWrench on sim/wrench).")

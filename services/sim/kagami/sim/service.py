@@ -22,9 +22,7 @@ import numpy as np  # noqa: E402
 
 from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, JointCommand, JointState,
                              ObjectPose, Trace)
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, run_service
 
 from .command import CommandError, CommandState, closure_of, hand_targets, validate_command
 from .contacts import object_poses, robot_contacts

@@ -15,9 +15,7 @@ import time
 from dataclasses import dataclass
 
 from kagami.protocol import HandCommand, RejectionSpec, ServoCommand, SpeechCommand, Utterance
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, run_service
 
 from .context import Context
 from .grammar import DEFAULT_GRAMMAR, load_grammar
@@ -33,7 +31,7 @@ class SpeechConfig:
     max_age_s: float = opt(5.0, "reject utterances older than this by their wall-clock stamp (0: never)")
 
 
-class Speech:
+class SpeechService:
     """The service's state: grammar, context and counters (the parse itself is pure)."""
 
     def __init__(self, node: Node, cfg: SpeechConfig) -> None:
@@ -90,8 +88,8 @@ class Speech:
         self.node.log.info(result.describe, extra={"text": u.text[:200]})
 
 
-def setup(node: Node, cfg: SpeechConfig) -> Speech:
-    return Speech(node, cfg)
+def setup(node: Node, cfg: SpeechConfig) -> SpeechService:
+    return SpeechService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:

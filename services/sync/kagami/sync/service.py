@@ -16,9 +16,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from kagami.protocol import BodyKeypoints, HeadPose, ServoCommand, SpeechCommand, TaskFrame
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, run_service
 
 from .core import Synchronizer, SyncSettings
 
@@ -56,7 +54,7 @@ def settings(cfg: SyncConfig) -> SyncSettings:
                         nudge_descriptors=cfg.nudge_descriptors)
 
 
-class Sync:
+class SyncService:
     """Wires the synchronizer to the bus: subscribers feed it, the rate loop publishes frames."""
 
     def __init__(self, node: Node, cfg: SyncConfig) -> None:
@@ -109,8 +107,8 @@ class Sync:
             return self.core.counters()
 
 
-def setup(node: Node, cfg: SyncConfig) -> Sync:
-    return Sync(node, cfg)
+def setup(node: Node, cfg: SyncConfig) -> SyncService:
+    return SyncService(node, cfg)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,8 +16,7 @@ import zenoh
 
 from kagami.protocol import TOPICS, DecodeError, decode, topic_for_key
 
-from kagami.runtime.tool import tool_node, tool_parser
-from kagami.runtime.shutdown import install_signal_handlers
+from kagami.runtime import install_signal_handlers, tool_node, tool_parser
 from .rrd import read_raw
 from .scene import REPLAYABLE, logs_for, raw_entity
 
