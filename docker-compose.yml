@@ -27,8 +27,7 @@ x-kagami: &kagami
     dockerfile: deploy/Dockerfile
     args:
       BASE_IMAGE: ${KAGAMI_BASE_IMAGE:-python:3.11-slim-bookworm}
-  # A crashed service is restarted; one that keeps failing (or is not implemented yet, exit code 3)
-  # is given up after 5 tries.
+  # A crashed service is restarted; one that keeps failing is given up after 5 tries.
   restart: on-failure:5
   stop_grace_period: 10s
   depends_on:

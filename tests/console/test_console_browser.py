@@ -1,11 +1,8 @@
 """The console in a real browser (Debian chromium driven by Playwright, never a downloaded one).
 
-Starts the console on the test bus, plus the speech service when it is implemented. When
-``python -m kagami.speech`` reports "not implemented yet" (exit code 3), the test bus answers
-each Utterance with a SpeechCommand itself, as a stand-in for the speech process. The servo is
-always stood in for (a real servo needs a simulator or robot behind it): the test publishes
-ServoStatus (tracking, then estop once the console's ServoCommand arrives), as the servo's
-contract says. The test's JointState moves the left elbow so the page shows a live robot.
+Starts the console and the speech service on the test bus. The servo is stood in for (a real
+servo needs a simulator or robot behind it): the test publishes ServoStatus (tracking, then estop
+once the console's ServoCommand arrives), as the servo's contract says. The test's JointState moves the left elbow so the page shows a live robot.
 """
 
 from __future__ import annotations
@@ -17,31 +14,14 @@ from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, HandCommandSpec, JointState, LoopStats,
-                             RejectionSpec, ServoCommand, ServoStatus, SourceControl, SpeechCommand, Utterance)
-from kagami.runtime.harness import ServiceProcess
+from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointState, LoopStats, ServoCommand,
+                             ServoStatus, SourceControl)
 
 CHROMIUM = Path("/usr/bin/chromium")
 HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
 
 pytestmark = pytest.mark.timeout(240)
-
-
-def speech_or_stand_in(bus) -> ServiceProcess | None:
-    """Start the real speech service; None when it is not implemented yet (exit code 3)."""
-    proc = ServiceProcess(bus, "speech")
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        if proc.proc.poll() is not None:
-            if proc.proc.returncode == 3:
-                return None
-            raise AssertionError(f"speech service exited with {proc.proc.returncode}:\n{proc.output()}")
-        if bus.alive.get("speech"):
-            return proc
-        time.sleep(0.1)
-    proc.stop()
-    raise AssertionError(f"speech service neither alive nor exited within 20 s:\n{proc.output()}")
 
 
 class StandInServo:
@@ -101,7 +81,7 @@ def send_command(page, text: str, tries: int = 3) -> None:
     raise AssertionError(f"the console never confirmed sending {text!r}")
 
 
-def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_dir: Path, pages: list) -> None:
+def operate(browser, url: str, servo: StandInServo, artifacts_dir: Path, pages: list) -> None:
     """Type a command, see its parse; type a bad one, see the rejection; press the e-stop, see the
     mode change; screenshots of every tab."""
     page = browser.new_page(viewport={"width": 1280, "height": 800})
@@ -114,8 +94,7 @@ def operate(browser, url: str, servo: StandInServo, stand_in: bool, artifacts_di
     parsed = page.locator('.history-entry[data-status="parsed"]')
     parsed.wait_for(timeout=20_000)
     assert "open left hand" in parsed.first.inner_text()
-    if stand_in:
-        assert "open the left hand" in parsed.first.inner_text()
+    assert "open the left hand" in parsed.first.inner_text()
     send_command(page, "dance the tango")
     rejected = page.locator('.history-entry[data-status="rejected"]')
     rejected.wait_for(timeout=20_000)
@@ -172,28 +151,15 @@ def second_browser(browser, url: str, first, pages: list) -> None:
     assert first.locator('#mode-badge[data-mode="estop"]').count() == 1  # the first is still there
 
 
-def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
+def test_console_in_browser(bus, start_console, start_service, artifacts_dir) -> None:
     if not CHROMIUM.exists():
         pytest.skip("Debian chromium not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
     t_start = time.monotonic()
     console, url = start_console()
     print(f"console up in {time.monotonic() - t_start:.1f} s", flush=True)
-    speech = speech_or_stand_in(bus)
-    print(f"speech {'stand-in' if speech is None else 'service'} ready at {time.monotonic() - t_start:.1f} s", flush=True)
-    stand_in = speech is None
-    if stand_in:  # stand-in for the speech process: answer utterances on the bus
-        replies = bus.publisher("speech/command", SpeechCommand)
-
-        def answer(u: Utterance) -> None:
-            if u.text == "open left hand":
-                cmd, describe = HandCommandSpec(side="left", action="open"), "open the left hand"
-            else:
-                cmd, describe = RejectionSpec(reason=f"'{u.text}' is not in the grammar",
-                                              suggestions=["open left hand", "move right hand forward"]), ""
-            replies.put(SpeechCommand(header=replies.header(origin=u.header.trace()), text=u.text, command=cmd,
-                                      describe=describe))
-        bus.node.subscribe("speech/utterance", Utterance, answer)
+    speech = start_service("speech")
+    print(f"speech service ready at {time.monotonic() - t_start:.1f} s", flush=True)
     servo = StandInServo(bus)
     bus_out = {"hands": bus.collect("hands/command", HandCommand),
                "source": bus.collect("perception/control", SourceControl),
@@ -207,7 +173,7 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
             other = None
             try:
-                operate(browser, url, servo, stand_in, artifacts_dir, pages)
+                operate(browser, url, servo, artifacts_dir, pages)
                 robot_controls(pages[0], bus_out)
                 print(f"robot controls done at {time.monotonic() - t_start:.1f} s", flush=True)
                 # two browser processes: pages of one chromium share its software GPU and starve
@@ -219,7 +185,7 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
                     pg.screenshot(path=str(artifacts_dir / f"console-failed-{i}.png"))
                     (artifacts_dir / f"console-failed-{i}.html").write_text(pg.content())
                 (artifacts_dir / "console-failed.log").write_text(
-                    console.output() + ("\n--- speech ---\n" + speech.output() if speech else ""))
+                    console.output() + "\n--- speech ---\n" + speech.output())
                 raise
             finally:
                 browser.close()
@@ -230,8 +196,6 @@ def test_console_in_browser(bus, start_console, artifacts_dir) -> None:
         servo.stop.set()
         mover.join(5)
         servo.thread.join(5)
-        if speech is not None:
-            speech.stop()
     assert console.proc.poll() is None, console.output()
     out = console.output()
     assert "Traceback" not in out, out

@@ -1,10 +1,9 @@
-"""The whole stack in Docker: build the images, `compose up`, every implemented service's
-liveliness token seen THROUGH THE ROUTER from this host, every container healthy, the console's
-page served, then `compose down` (always). Skips, saying why, without a Docker engine.
+"""The whole stack in Docker: build the images, `compose up`, every service's liveliness token
+seen THROUGH THE ROUTER from this host, every container healthy, the console's page served, then
+`compose down` (always). Skips, saying why, without a Docker engine.
 
 Runs under its own compose project name, image tag and free loopback host ports, so it never
-touches another stack. Which services are implemented is decided at run time inside the image:
-one that exits with code 3 ("not implemented yet") is not waited for.
+touches another stack.
 """
 
 from __future__ import annotations
@@ -21,28 +20,13 @@ import zenoh
 
 from kagami.protocol import alive_prefix
 from kagami.runtime.config import ZenohConfig
-from kagami.runtime.dockerstack import TEST_IMAGE, Stack, base_image, compose_command, require_engine
-from kagami.runtime.dockerstack import run as _run
 from kagami.runtime.session import open_session
+from support.dockerstack import TEST_IMAGE, Stack, base_image, compose_command, require_engine
+from support.dockerstack import run as _run
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(3000)]
 
 IMAGE = TEST_IMAGE
-NOT_IMPLEMENTED = 3
-
-# Run inside the image: exit code of each service started as a client of a router that is not
-# there. An implemented service fails to connect (1); an unimplemented one exits 3 before that.
-PROBE = """
-import json, subprocess, sys
-codes = {}
-for module in sys.argv[1:]:
-    try:
-        codes[module] = subprocess.run([sys.executable, "-m", module, "--mode", "client", "--connect",
-                                        "tcp/127.0.0.1:9"], capture_output=True, timeout=120).returncode
-    except subprocess.TimeoutExpired:
-        codes[module] = -1
-print(json.dumps(codes))
-"""
 
 
 @pytest.fixture
@@ -62,27 +46,13 @@ def stack(deploy) -> Iterator[Stack]:
         print("deploy stack timings:", {k: round(v, 1) for k, v in s.timings.items()})
 
 
-def _implemented(image: str, modules: dict[str, str]) -> dict[str, int]:
-    """Exit code of every service module when run inside the image with no router to join."""
-    out = _run(["docker", "run", "--rm", "--network", "none", image, "python", "-c", PROBE, *modules.values()], 600)
-    codes = json.loads(out.stdout.strip().splitlines()[-1])
-    return {name: codes[module] for name, module in modules.items()}
-
-
 def test_stack_comes_up_and_every_service_is_alive_through_the_router(stack: Stack, compose_spec, deploy) -> None:
     timings = stack.timings
-    services = {name: deploy.service_module(s) for name, s in compose_spec["services"].items() if name != "router"}
+    expected = sorted(name for name in compose_spec["services"] if name != "router")
 
     t = time.monotonic()
     stack.run("build", "router", timeout=2400)  # one image for all: building one service builds it
     timings["build_s"] = time.monotonic() - t
-
-    t = time.monotonic()
-    codes = _implemented(IMAGE, services)
-    timings["probe_s"] = time.monotonic() - t
-    expected = sorted(name for name, code in codes.items() if code != NOT_IMPLEMENTED)
-    print("service exit codes with no router (3 = not implemented yet):", codes)
-    assert expected, f"no service is implemented yet: {codes}"
 
     t = time.monotonic()
     stack.run("up", "-d", timeout=900)
@@ -141,10 +111,9 @@ def test_stack_comes_up_and_every_service_is_alive_through_the_router(stack: Sta
             assert status.get(name, {}).get("alive"), f"kagami status does not list {name}: {status}"
             assert status[name]["state"] != "unknown", f"no ServiceHealth from {name} through the router: {status}"
 
-        if "console" in expected:
-            with urllib.request.urlopen(f"http://127.0.0.1:{stack.console_port}/", timeout=30) as page:
-                assert page.status == 200
-                assert b"<html" in page.read(4096).lower()
+        with urllib.request.urlopen(f"http://127.0.0.1:{stack.console_port}/", timeout=30) as page:
+            assert page.status == 200
+            assert b"<html" in page.read(4096).lower()
 
         sub.undeclare()
     finally:
