@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -18,7 +19,9 @@ from kagami.console.scene import RobotScene
 from kagami.console.state import ConsoleState
 from kagami.console.views import SceneTracker
 from kagami.protocol import Header, JointReference, JointState
-from kagami.runtime.harness import free_port
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
+from support.harness import free_port  # noqa: E402
 
 DURATION_S = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
 """Seconds of each part (in-process ticks, then the live console process); ~45 s in all by default."""
@@ -27,7 +30,7 @@ DURATION_S = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
 def live_rate(seconds: float) -> tuple[float, float]:
     """The console process fed JointState at 200 Hz: (robot poses drawn per second, input Hz)."""
     from kagami.protocol import ServiceHealth
-    from kagami.runtime.harness import ServiceProcess, TestBus
+    from support.harness import ServiceProcess, TestBus
 
     bus = TestBus()
     proc = ServiceProcess(bus, "console", ["--port", str(free_port())])

@@ -18,12 +18,15 @@ import sys
 import threading
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
 from kagami.protocol import (BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, ServiceHealth,
                              TaskFrame)
-from kagami.runtime.harness import CpuMeter, TestBus, running_stack
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
+from support.harness import CpuMeter, TestBus, running_stack  # noqa: E402
 
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ()), ("servo", ()), ("retarget", ()), ("sync", ()), ("perception", ("--body", "synthetic")),

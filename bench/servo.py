@@ -17,12 +17,15 @@ import os
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
 from kagami.protocol import JointReference, ServoCommand, ServoStatus
-from kagami.runtime.harness import ServiceProcess, TestBus
 from kagami.servo.robot import ServoRobot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
+from support.harness import ServiceProcess, TestBus  # noqa: E402
 
 
 def stream(bus: TestBus, robot: ServoRobot, stop: threading.Event) -> None:

@@ -19,11 +19,14 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
 from kagami.protocol import JointState, ServiceHealth, ServoStatus
-from kagami.runtime.harness import TestBus, running_stack
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
+from support.harness import TestBus, running_stack  # noqa: E402
 
 
 def main() -> int:

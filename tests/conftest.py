@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from kagami.runtime.harness import ServiceProcess, TestBus
+from support.harness import ServiceProcess, TestBus
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / "artifacts"

@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import pytest
 
-from kagami.runtime.harness import ServiceProcess, free_port
+from support.harness import ServiceProcess, free_port
 
 URL = re.compile(r"Kagami console: open (http://\S+)")
 

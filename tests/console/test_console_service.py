@@ -8,7 +8,7 @@ import json
 import pytest
 
 from kagami.protocol import JointState, ServiceHealth, encode
-from kagami.runtime.harness import ServiceProcess
+from support.harness import ServiceProcess
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -19,8 +19,8 @@ import zenoh
 
 from kagami.protocol import alive_key, alive_prefix
 from kagami.runtime.config import ZenohConfig
-from kagami.runtime.harness import free_port
 from kagami.runtime.session import open_session
+from support.harness import free_port
 
 ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh-router.json5"
 
@@ -148,8 +148,6 @@ def test_a_real_service_joins_through_the_router_as_a_client(router) -> None:
             deadline = time.monotonic() + 60
             while not seen.is_set() and svc.poll() is None and time.monotonic() < deadline:
                 seen.wait(0.1)
-            if svc.poll() == 3:
-                pytest.skip("kagami.sync is not implemented yet (exit code 3)")
             log.seek(0)
             assert seen.is_set(), f"sync's token never came through the router; output:\n{log.read()}"
         finally:

@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 from kagami.protocol import HandCommand
-from kagami.runtime.harness import REPO_ROOT
+from support.harness import REPO_ROOT
 
 README = REPO_ROOT / "README.md"
 ENDPOINT = "tcp/127.0.0.1:7447"

@@ -24,7 +24,7 @@ from kagami.protocol import (HeadPose, JointReference, JointState, ServiceHealth
                              SpeechCommand, Utterance)
 from kagami.retarget.model import RobotModel
 from kagami.retarget.profile import build_model, load_profile
-from kagami.runtime.harness import Collector, TestBus
+from support.harness import Collector, TestBus
 
 CLIP = ("mocap", "cmu", "141_16_wave_hello.bvh")
 CLIP_FPS = 60.0

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 from kagami.protocol import HandCommandSpec, NudgeSpec
-from kagami.runtime.dockerstack import Stack, base_image, compose_command, require_engine
-from kagami.runtime.harness import REPO_ROOT, TestBus, shared_data
+from support.dockerstack import Stack, base_image, compose_command, require_engine
+from support.harness import REPO_ROOT, TestBus, shared_data
 
 from .teleop import (CLIP, FACE, FROZEN_NAME, HANDS, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
                      joint, perception_args, write_face_video, write_frozen_clip)
@@ -260,7 +260,7 @@ def _grasp_profile(tmp: Path) -> Path:
 
 
 class Pincher:
-    """The pinch point (kagami.sim.grasp) of the measured joint state, on the sim's own MuJoCo model."""
+    """The pinch point (support.grasp) of the measured joint state, on the sim's own MuJoCo model."""
 
     def __init__(self) -> None:
         import mujoco
@@ -273,7 +273,7 @@ class Pincher:
         self.data = mujoco.MjData(self.sim.model)
 
     def at(self, msg) -> np.ndarray:
-        from kagami.sim.grasp import TALOS_RIGHT, pinch_point
+        from support.grasp import TALOS_RIGHT, pinch_point
 
         for name, q in zip(msg.names, msg.q):
             if name in self.sim.joints:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from kagami.protocol import BodyKeypoints, HeadPose, JointCommand, JointReference, JointState, TaskFrame
-from kagami.runtime.harness import CpuMeter
+from support.harness import CpuMeter
 
 pytestmark = [pytest.mark.slow]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kagami.perception import bvh
-from kagami.runtime.harness import shared_data
+from support.harness import shared_data
 
 # ---------------------------------------------------------------- independent reference maths
 

@@ -11,7 +11,7 @@ cv2 = pytest.importorskip("cv2")
 
 from kagami.perception.face import Box, FaceTracker, TrackerConfig  # noqa: E402
 from kagami.perception.headpose import AngleConfig, HeadPoseEstimator, pan_tilt  # noqa: E402
-from kagami.runtime.harness import shared_data  # noqa: E402
+from support.harness import shared_data  # noqa: E402
 
 W, H = 640, 480
 

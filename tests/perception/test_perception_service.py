@@ -11,7 +11,7 @@ import pytest
 
 from kagami.perception import bvh
 from kagami.protocol import BodyKeypoints, HeadPose, ServiceHealth, SourceControl
-from kagami.runtime.harness import REPO_ROOT as REPO, shared_data
+from support.harness import REPO_ROOT as REPO, shared_data
 
 RIGHT_WRIST, RIGHT_SHOULDER = bvh.DESCRIPTORS.index("right_wrist"), bvh.DESCRIPTORS.index("right_shoulder")
 

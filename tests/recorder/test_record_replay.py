@@ -15,7 +15,7 @@ from rerun.chunk import RrdReader
 from kagami.protocol import BodyKeypoints, HeadPose, JointState, ServoStatus
 from kagami.recorder.rrd import read_raw
 from kagami.retarget.profile import load_profile
-from kagami.runtime.harness import TestBus
+from support.harness import TestBus
 
 KAGAMI = [sys.executable, "-m", "kagami.cli"]
 NAMES = ["head", "neck", "right_shoulder", "right_elbow", "right_wrist"]

@@ -9,7 +9,7 @@ import pytest
 
 from kagami.retarget.cli import main
 from kagami.retarget.profile import load_profile
-from kagami.runtime.harness import shared_data
+from support.harness import shared_data
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ import threading
 import time
 
 from kagami.protocol import HeadPose, Utterance
-from kagami.runtime.harness import TestBus
+from support.harness import TestBus
 
 KAGAMI = [sys.executable, "-m", "kagami.cli"]
 

@@ -9,7 +9,7 @@ import pytest
 from kagami.protocol import HeadPose, JointState, ServiceHealth
 from kagami.protocol.examples import example
 from kagami.runtime import CommonConfig, Node, ZenohConfig
-from kagami.runtime.harness import TestBus
+from support.harness import TestBus
 
 
 @pytest.fixture

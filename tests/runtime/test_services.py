@@ -1,5 +1,4 @@
-"""Every service as a real process: --help, liveliness, health, clean SIGTERM (or a clear
-"not implemented yet" for a service whose issue has not landed)."""
+"""Every service as a real process: --help, liveliness, health, clean SIGTERM."""
 
 from __future__ import annotations
 
@@ -11,32 +10,29 @@ import time
 import pytest
 
 from kagami.protocol import ServiceHealth
-from kagami.runtime.config import LOCAL_SERVICES
-from kagami.runtime.harness import ServiceProcess, TestBus
-from kagami.runtime.service import EXIT_NOT_IMPLEMENTED
+from kagami.runtime.registry import service_names
+from kagami.runtime.registry import service as registered
+from support.harness import ServiceProcess, TestBus
 
 
-@pytest.mark.parametrize("service", LOCAL_SERVICES)
+@pytest.mark.parametrize("service", service_names())
 def test_help(service: str) -> None:
-    out = subprocess.run([sys.executable, "-m", f"kagami.{service}", "--help"], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", registered(service).module, "--help"], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "--robot" in out.stdout and "--connect" in out.stdout
 
 
-@pytest.mark.parametrize("service", LOCAL_SERVICES)
+@pytest.mark.parametrize("service", service_names())
 def test_lifecycle(bus: TestBus, service: str) -> None:
     health = bus.collect(f"health/{service}", ServiceHealth)
-    proc = ServiceProcess(bus, service)
+    proc = ServiceProcess(bus, service, module=registered(service).module)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.proc.poll() is None and not bus.alive.get(service):
             time.sleep(0.05)
         code = proc.proc.poll()
-        if code is not None and not bus.alive.get(service):
-            assert code == EXIT_NOT_IMPLEMENTED, f"{service} exited {code}:\n{proc.output()}"
-            assert "not implemented yet" in proc.output()
-            pytest.skip(f"{service}: not implemented yet (exits {EXIT_NOT_IMPLEMENTED} with a clear message)")
+        assert code is None or bus.alive.get(service), f"{service} exited {code}:\n{proc.output()}"
         bus.wait_alive(service, True, 30)
         h = health.wait_for(lambda m: m.service == service, timeout=15)
         assert h.state in ("starting", "ok", "degraded")

@@ -14,8 +14,8 @@ import pytest
 
 from kagami.retarget.profile import load_profile
 from kagami.sim.contacts import object_poses, robot_contacts
-from kagami.sim.grasp import TALOS_RIGHT, pinch_point
 from kagami.sim.model import build_model
+from support.grasp import TALOS_RIGHT, pinch_point
 
 TIPS = tuple(f"gripper_right_fingertip_{k}_link" for k in (1, 2, 3))
 

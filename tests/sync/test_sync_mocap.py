@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from kagami.protocol import BodyKeypoints, Header
-from kagami.runtime.harness import shared_data
 from kagami.sync.core import Synchronizer, SyncSettings
+from support.harness import shared_data
 
 MS = 1_000_000
 T0 = 10 ** 12
