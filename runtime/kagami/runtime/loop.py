@@ -69,9 +69,6 @@ class LoopTimer:
         """|period - nominal| of every tick in the window (for benchmarks)."""
         return np.abs(np.array(tuple(self._periods), dtype=float) - self.period_ns / 1e6)
 
-    def compute_samples_ms(self) -> np.ndarray:
-        return np.array(tuple(self._compute), dtype=float)
-
 
 def sleep_until(deadline_ns: int, stop: threading.Event | None = None) -> bool:
     """Sleep until the monotonic clock reaches ``deadline_ns``. Returns False if ``stop`` was set."""

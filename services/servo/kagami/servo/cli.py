@@ -27,13 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from kagami.protocol import JointCommand, JointState
+from kagami.runtime import EXIT_ERROR, EXIT_OK, EXIT_USAGE, Node
 from kagami.runtime import config as cfgmod
-from kagami.runtime import Node
 
 from .identify import excitation, fit_unit
 from .robot import ServoRobot, default_params_path
-
-EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
 
 class StateInbox:
