@@ -25,10 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from kagami.retarget.clip import ClipResult, retarget_track
-from kagami.retarget.model import build_model
+from kagami.clip.track import ClipResult, retarget_track
 from kagami.retarget.native import BACKENDS
-from kagami.retarget.profile import load_profile
+from kagami.robot import build_model, load_profile
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP = REPO.parent / "shared" / "data" / "mocap"

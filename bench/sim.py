@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.command import CommandState, validate_command
 from kagami.sim.model import build_model
 from kagami.sim.physics import Simulator

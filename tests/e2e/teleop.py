@@ -22,8 +22,7 @@ import pinocchio as pin
 from kagami.perception import bvh
 from kagami.protocol import (HeadPose, JointReference, JointState, ServiceHealth, ServoStatus, SourceControl,
                              SpeechCommand, Utterance)
-from kagami.retarget.model import RobotModel
-from kagami.retarget.profile import build_model, load_profile
+from kagami.robot import RobotModel, build_model, load_profile
 from kagami.runtime.harness import Collector, TestBus
 
 CLIP = ("mocap", "cmu", "141_16_wave_hello.bvh")

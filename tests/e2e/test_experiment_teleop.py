@@ -252,7 +252,7 @@ BIN_STILL_M = 0.02
 
 
 def _grasp_profile(tmp: Path) -> Path:
-    text = (REPO_ROOT / "services/retarget/kagami/retarget/profiles/talos.toml").read_text()
+    text = (REPO_ROOT / "robot/kagami/robot/profiles/talos.toml").read_text()
     assert GRASP_PROFILE_EDIT[0] in text
     out = tmp / "talos_grasp.toml"
     out.write_text(text.replace(GRASP_PROFILE_EDIT[0], GRASP_PROFILE_EDIT[1]))
@@ -265,7 +265,7 @@ class Pincher:
     def __init__(self) -> None:
         import mujoco
 
-        from kagami.retarget.profile import load_profile
+        from kagami.robot import load_profile
         from kagami.sim.model import build_model as build_sim
 
         self.mujoco = mujoco

@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 
 from kagami.protocol import BodyKeypoints, HeadPose, JointState, ServoStatus
 from kagami.recorder.rrd import read_raw
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.runtime.harness import TestBus
 
 KAGAMI = [sys.executable, "-m", "kagami.cli"]

@@ -7,10 +7,10 @@ import pytest
 
 from kagami.protocol import DescriptorTarget, Header, NudgeOffset, TaskFrame
 from kagami.retarget.cclik import CCLIK, Target
-from kagami.retarget.native import make_solver
 from kagami.retarget.collision import all_distances
-from kagami.retarget.profile import build_model, load_profile
+from kagami.retarget.native import make_solver
 from kagami.retarget.retargeter import Retargeter
+from kagami.robot import build_model, load_profile
 
 DT = 0.005
 

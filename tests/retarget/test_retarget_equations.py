@@ -10,7 +10,7 @@ import pytest
 from kagami.retarget import weights as wt
 from kagami.retarget.collision import SelfCollision
 from kagami.retarget.jacobian import TaskRows, forward, task_jacobian
-from kagami.retarget.profile import build_model, load_profile
+from kagami.robot import build_model, load_profile
 
 
 @pytest.fixture(scope="module")
@@ -201,8 +201,7 @@ def test_motion_bound_holds_on_a_robot_with_unaligned_revolute_axes():
     """iCub's URDF has joints about arbitrary axes (Pinocchio's RevoluteUnaligned): the reach of
     each joint is measured from that axis, and the bound still holds."""
     from kagami.retarget.collision import all_distances
-    from kagami.retarget.model import build_model
-    from kagami.retarget.profile import load_profile
+    from kagami.robot import build_model, load_profile
     icub = build_model(load_profile("icub"))
     names = {icub.model.joints[k].shortname() for k in range(1, icub.model.njoints)}
     assert "JointModelRevoluteUnaligned" in names
@@ -220,7 +219,7 @@ def test_motion_bound_holds_on_a_robot_with_unaligned_revolute_axes():
 
 def test_stacked_maps_equal_the_per_descriptor_maps(talos):
     """The vectorized scaling used per frame gives each DescriptorMap.target, whichever subset."""
-    from kagami.retarget.scaling import DescriptorMap, StackedMaps
+    from kagami.robot import DescriptorMap, StackedMaps
     rng = np.random.default_rng(2)
     axes = np.array([[-1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]])
     maps = [DescriptorMap(d, float(rng.uniform(0.5, 1.5)), rng.normal(size=3), axes)

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kagami.clip.track import retarget_track
 from kagami.retarget.cclik import CCLIK, Target
-from kagami.retarget.clip import retarget_track
 from kagami.retarget.collision import all_distances
 from kagami.retarget.native import NATIVE_ERROR, NativeCCLIK, make_solver
-from kagami.retarget.profile import build_model, load_profile
+from kagami.robot import build_model, load_profile
 
 DT = 0.005
 GJK_TOL = 2e-6
@@ -244,8 +244,8 @@ def test_backend_choice():
 @pytest.mark.skipif(not MOCAP.is_dir(), reason="needs ../shared/data/mocap (shared test data)")
 def test_same_steps_on_a_real_clip_through_the_pipeline(talos):
     """The service's pipeline (scaling, head, CCLIK) on a real clip, in lockstep."""
+    from kagami.clip.track import task_frames
     from kagami.perception.bvh import descriptor_track, load_bvh
-    from kagami.retarget.clip import task_frames
     from kagami.retarget.retargeter import Retargeter
     path = sorted(MOCAP.glob("**/*.bvh"))[-1]
     fps = 60.0 if path.parent.name == "cmu" else None

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from kagami.protocol import DescriptorTarget, JointReference, RetargetStatus, ServiceHealth, TaskFrame
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 
 HUMAN = {"left_shoulder": (0.0, 0.18, 1.45), "right_shoulder": (0.0, -0.18, 1.45),
          "left_elbow": (0.05, 0.22, 1.17), "right_elbow": (0.05, -0.22, 1.17),

@@ -9,9 +9,9 @@ import time
 import numpy as np
 
 from kagami.protocol import JointReference
+from kagami.robot import load_profile
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
-from kagami.retarget.profile import load_profile
 
 
 def setup(node: Node, _cfg: None) -> None:

@@ -312,8 +312,7 @@ def test_shipped_unit_parameters_match_the_profile_they_were_identified_on():
     """params/talos.json was identified on the sim, whose units come from the profile's [actuators]:
     a profile change that is not followed by `kagami servo identify` fails here (the transformer
     would otherwise invert the wrong units)."""
-    from kagami.retarget.profile import load_profile
-    from kagami.servo.robot import default_params_path
+    from kagami.robot import default_params_path, load_profile
     from kagami.servo.transformer import UnitParams
 
     profile = load_profile("talos")

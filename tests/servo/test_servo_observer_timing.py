@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kagami.robot import default_params_path
 from kagami.servo.core import STATE_BACKLOG, CoreConfig, ServoCore
 from kagami.servo.observer import ContactDetector, MomentumObserver
-from kagami.servo.robot import default_params_path
 from kagami.servo.transformer import UnitParams
 
 K = 40.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kagami.robot import default_params_path
 from kagami.servo.core import CoreConfig, ServoCore
-from kagami.servo.robot import default_params_path
 from kagami.servo.timing import TickGrid
 from kagami.servo.transformer import UnitParams, unit_torque
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from kagami.protocol import JointCommand, JointState
+from kagami.robot import default_params_path
 from kagami.servo.cli import StateInbox, main as servo_cli
-from kagami.servo.robot import default_params_path
 from kagami.servo.timing import TickGrid
 from kagami.servo.transformer import UnitParams, transform
 

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.actuator import PositionControlUnit, closed_loop, from_params, mujoco_ctrl, torque
 from kagami.sim.model import build_model
 from kagami.sim.physics import Simulator

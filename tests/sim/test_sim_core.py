@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.command import CommandError, CommandState, closure_of, hand_targets, validate_command
 from kagami.sim.contacts import object_poses, robot_contacts
 from kagami.sim.model import build_model

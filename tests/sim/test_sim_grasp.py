@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.contacts import object_poses, robot_contacts
 from kagami.sim.grasp import TALOS_RIGHT, pinch_point
 from kagami.sim.model import build_model

@@ -12,14 +12,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.model import build_model
 
 
 @lru_cache(maxsize=None)
 def _models(robot: str):
     """(profile, sim model without passive joint effects, retarget's Pinocchio model), built once."""
-    from kagami.retarget.model import build_model as build_pinocchio
+    from kagami.robot import build_model as build_pinocchio
 
     profile = load_profile(robot)
     return profile, build_model(profile, passive=False), build_pinocchio(profile)

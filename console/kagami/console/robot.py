@@ -7,10 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kagami.retarget.profile import build_model, load_profile
-from kagami.retarget.scaling import DescriptorMap, build_maps
+from kagami.robot import DescriptorMap, RobotPoser, build_maps, build_model, load_profile
 
-from .kinematics import RobotPoser
 from .meshes import PartMesh, load_parts
 
 
@@ -29,7 +27,7 @@ def load_robot(profile_name: str) -> ConsoleRobot:
     """Load a robot profile (name or path); raises ``ProfileError`` (a ValueError) when it cannot."""
     profile = load_profile(profile_name)
     rm = build_model(profile)
-    poser = RobotPoser(rm.model, rm.visual_model, q_base=rm.q_reference)
+    poser = RobotPoser.of(rm)
     parts, errors = load_parts(rm.visual_model)
     frames = poser.link_positions(rm.q_reference)
     maps = build_maps(profile, frames)

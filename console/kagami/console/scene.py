@@ -2,7 +2,7 @@
 descriptor and nudge targets, and the nearest self-collision pair.
 
 One scene frame per visual geometry is moved each render tick (poses from
-:mod:`kagami.console.kinematics`); meshes are sent once. Handles are created on the server, so
+:mod:`kagami.robot.poser`); meshes are sent once. Handles are created on the server, so
 every connected browser sees the same scene.
 """
 

@@ -5,7 +5,7 @@ person's left). Retargeting maps each motion descriptor about an anchor keypoint
 
     p_r = a_robot + s * M (p_h - p_h[anchor])
 
-(``kagami.retarget.scaling``). The console draws the whole skeleton with the same map, using the
+(``kagami.robot.scaling``). The console draws the whole skeleton with the same map, using the
 mean limb scale and the midpoint of the anchors, so the drawn wrists sit where retargeting aims
 the robot's hands. The descriptor targets p_r themselves come from the retarget maps; a speech
 nudge (Sec. V) moves one of them to p_d = p_r + Δp (Δp in the robot base frame).
@@ -35,7 +35,7 @@ MIN_CONFIDENCE = 0.2
 
 
 class DescriptorMapLike(Protocol):
-    """What the console needs of ``kagami.retarget.scaling.DescriptorMap``."""
+    """What the console needs of ``kagami.robot.scaling.DescriptorMap``."""
 
     scale: float
     robot_anchor: np.ndarray

@@ -96,6 +96,11 @@ class Message(Struct, frozen=True, forbid_unknown_fields=True):
 
 # ---------------------------------------------------------------- human streams
 
+HUMAN_KEYPOINTS: tuple[str, ...] = ("head", "neck", "left_shoulder", "right_shoulder", "left_elbow",
+                                    "right_elbow", "left_wrist", "right_wrist", "waist")
+"""Keypoint names the perception stream provides in :class:`BodyKeypoints` (its docstring lists them)."""
+
+
 class BodyKeypoints(Message, frozen=True, forbid_unknown_fields=True):
     """Human body keypoints (paper Section III, ~14 Hz).
 
@@ -456,7 +461,7 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
 BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
 
 __all__ = [t.__name__ for t in MESSAGE_TYPES] + [
-    "Header", "Trace", "Message", "MESSAGE_TYPES", "BY_NAME", "DescriptorTarget", "NudgeOffset",
+    "Header", "Trace", "Message", "MESSAGE_TYPES", "BY_NAME", "HUMAN_KEYPOINTS", "DescriptorTarget", "NudgeOffset",
     "LoopStats", "Contact", "ObjectPose", "CommandSpec", "HandCommandSpec", "NudgeSpec", "StopSpec",
     "ResumeSpec", "EStopSpec", "ResetSpec", "RejectionSpec", "msgspec",
 ]

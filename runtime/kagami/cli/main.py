@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 
 PLUGINS: dict[str, tuple[str, str]] = {
     "headpose": ("kagami.perception.cli:headpose_main", "offline head pan/tilt of a video file (CSV)"),
-    "retarget": ("kagami.retarget.cli:main", "retarget a whole BVH clip offline and print quality metrics"),
+    "retarget": ("kagami.clip.cli:main", "retarget a whole BVH clip offline and print quality metrics"),
     "servo": ("kagami.servo.cli:main", "servo tools (identify the position control units)"),
     "sim": ("kagami.sim.cli:main", "sim tools"),
     "record": ("kagami.recorder.cli:record_main", "record every stream to a rerun .rrd file"),

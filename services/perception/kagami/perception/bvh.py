@@ -78,11 +78,10 @@ from typing import Literal
 
 import numpy as np
 
-DESCRIPTORS: tuple[str, ...] = (
-    "head", "neck", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-    "left_wrist", "right_wrist", "waist",
-)
-"""The paper's body descriptors, named as the protocol's ``BodyKeypoints`` docstring fixes them."""
+from kagami.protocol import HUMAN_KEYPOINTS
+
+DESCRIPTORS: tuple[str, ...] = HUMAN_KEYPOINTS
+"""The paper's body descriptors, named as the protocol fixes them (``HUMAN_KEYPOINTS``)."""
 
 FRAME_POINTS: tuple[str, ...] = ("left_hip", "right_hip", "left_ankle", "right_ankle", "left_toe", "right_toe")
 """Extra mapped points used to build the human frame (not published)."""

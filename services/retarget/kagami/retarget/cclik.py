@@ -37,11 +37,12 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
+from kagami.robot import Gains
+from kagami.robot.model import RobotModel
+
 from . import jacobian as jac
 from . import weights as wt
 from .collision import EMPTY, NearPairs, PairDistance, SelfCollision
-from .model import RobotModel
-from .profile import Gains
 
 # x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0): numpy's
 # LAPACK gufunc directly (``np.linalg.solve`` wraps it in ~4 µs of checks and an ``errstate`` per call, a

@@ -23,7 +23,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .model import RobotModel
+from kagami.robot.model import RobotModel
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from .profile import RobotProfile
+from kagami.robot import RobotProfile
 
 
 @dataclass(frozen=True)

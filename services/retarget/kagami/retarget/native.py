@@ -20,10 +20,11 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from kagami.robot import Gains
+from kagami.robot.model import RobotModel
+
 from .cclik import CCLIK, StepResult, Target
 from .collision import NearPairs
-from .model import RobotModel
-from .profile import Gains
 
 Backend = Literal["auto", "native", "python"]
 BACKENDS: tuple[str, ...] = get_args(Backend)

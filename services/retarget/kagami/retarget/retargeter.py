@@ -23,12 +23,12 @@ import numpy as np
 import pinocchio as pin
 
 from kagami.protocol import TaskFrame
+from kagami.robot.model import RobotModel
+from kagami.robot.scaling import DescriptorMap, StackedMaps, build_maps
 
 from .cclik import StepResult, Target
 from .head import HeadLimits, head_goal, head_step
-from .model import RobotModel
 from .native import make_solver
-from .scaling import DescriptorMap, StackedMaps, build_maps
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,11 +18,10 @@ import numpy as np
 from kagami.protocol import JointReference, RetargetStatus, TaskFrame
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
+from kagami.robot import build_model, load_profile
 from kagami.runtime.service import run_service
 
-from .model import build_model
 from .native import Backend
-from .profile import load_profile
 from .retargeter import Reference, Retargeter
 
 

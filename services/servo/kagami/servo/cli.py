@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from kagami.protocol import JointCommand, JointState
+from kagami.robot import default_params_path
 from kagami.runtime import config as cfgmod
 from kagami.runtime.node import Node
 
 from .identify import excitation, fit_unit
-from .robot import ServoRobot, default_params_path
+from .robot import ServoRobot
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
@@ -105,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
     ident = sub.add_parser("identify", help="identify the robot's position control units and write the parameter file",
                            description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ident.add_argument("--profile", default="talos", help="robot profile (name or .toml path) [default: talos]")
-    ident.add_argument("--out", default="", help="parameter file to write [default: services/servo/params/<profile>.json]")
+    ident.add_argument("--out", default="", help="parameter file to write [default: robot/kagami/robot/params/<profile>.json]")
     ident.add_argument("--duration", type=float, default=10.0, help="excitation length, s [default: 10]")
     ident.add_argument("--amplitude", type=float, default=0.08, help="position step amplitude, rad [default: 0.08]")
     ident.add_argument("--velocity", type=float, default=0.4, help="velocity command amplitude, rad/s [default: 0.4]")

@@ -2,30 +2,22 @@
 
 The servo controls the profile's reference joints (active joints minus the hands, which are
 passed through). Dynamics come from the same reduced Pinocchio model retargeting uses
-(``kagami.retarget.model.build_model``); position limits from the URDF, velocity limits from the
+(``kagami.robot.model.build_model``); position limits from the URDF, velocity limits from the
 profile, torque limits the smaller of the URDF effort limit and the identified unit saturation.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from kagami.retarget.model import RobotModel, build_model
-from kagami.retarget.profile import RobotProfile, load_profile
+from kagami.robot import RobotProfile, load_profile
+from kagami.robot.model import RobotModel, build_model
 
 from .dynamics import Dynamics
 from .safety import Limits
 from .transformer import UnitParams
-
-PARAMS_DIR = Path(__file__).resolve().parents[2] / "params"
-"""Identified unit parameters shipped with the service: ``params/<profile>.json``."""
-
-
-def default_params_path(profile: str) -> Path:
-    return PARAMS_DIR / f"{Path(profile).stem}.json"
 
 
 @dataclass(frozen=True, eq=False)

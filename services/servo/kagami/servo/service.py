@@ -17,12 +17,13 @@ from pathlib import Path
 from typing import Literal
 
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
+from kagami.robot import default_params_path
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
 from .core import CoreConfig, ServoCore
-from .robot import ServoRobot, default_params_path
+from .robot import ServoRobot
 from .transformer import UnitParams
 
 
@@ -34,7 +35,7 @@ _CORE = CoreConfig()
 class ServoConfig:
     profile: str = opt("talos", "robot profile: a name (talos) or a path to a profile .toml")
     unit_params: str = opt("", "identified position-control-unit parameters (JSON from `kagami servo identify`); "
-                               "default: services/servo/params/<profile>.json")
+                               "default: robot/kagami/robot/params/<profile>.json")
     rate_hz: float = opt(_CORE.rate_hz, "servo loop rate, Hz (robot/command is published once per tick)")
     kp: float = opt(_CORE.kp, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
     ref_timeout_s: float = opt(_CORE.ref_timeout_s, "a reference older than this halts the servo (smooth hold)")

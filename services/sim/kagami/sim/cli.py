@@ -22,7 +22,7 @@ import numpy as np
 
 
 def _profile(name: str):  # noqa: ANN202 - RobotProfile
-    from kagami.retarget.profile import ProfileError, load_profile
+    from kagami.robot import ProfileError, load_profile
 
     try:
         return load_profile(name)

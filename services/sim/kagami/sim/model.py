@@ -11,9 +11,8 @@ with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
    z up); locked joints removed and their bodies welded at the locked angle (as Pinocchio's
    reduced model does); joints neither active nor locked are locked at 0;
 3. one ``general`` actuator per active joint realising :mod:`kagami.sim.actuator`;
-4. collision filtering: the profile's self-collision pairs (every pair of links with geometry that
-   can move relative to each other, minus the SRDF's and the profile's disabled pairs, as
-   retargeting selects them) collide through MuJoCo's broad phase; every other link pair gets an
+4. collision filtering: the profile's self-collision pairs (the one pair rule of
+   :mod:`kagami.robot.pairs`, which retargeting's model applies too) collide through MuJoCo's broad phase; every other link pair gets an
    ``exclude``; pairs already within the profile's safety margin at the reference posture are
    excluded too (listed in ``dropped_pairs``), as retargeting drops them;
 5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`);
@@ -30,7 +29,6 @@ joint" of Fig. 4 and are kept unless ``passive=False``.
 
 from __future__ import annotations
 
-import fnmatch
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,7 +37,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from kagami.retarget.profile import srdf_disabled_pairs
+from kagami.robot import Link, PairRule, RobotProfile, select_pairs
 
 from .actuator import PositionControlUnit, from_params, mujoco_gain_bias
 
@@ -215,16 +213,16 @@ def _fix_degenerate_inertias(spec: mujoco.MjSpec) -> list[str]:
     return fixed
 
 
-def robot_spec(profile: object) -> mujoco.MjSpec:
+def robot_spec(profile: RobotProfile) -> mujoco.MjSpec:
     """MjSpec of the profile's URDF with locked joints welded (no actuators, no collision setup)."""
-    urdf = Path(profile.urdf_path).read_text()  # type: ignore[attr-defined]
-    spec = mujoco.MjSpec.from_string(_with_compiler(resolve_package_paths(urdf, profile.package_dirs)))  # type: ignore[attr-defined]
-    if getattr(profile, "base", "fixed") != "fixed":
+    urdf = Path(profile.urdf_path).read_text()
+    spec = mujoco.MjSpec.from_string(_with_compiler(resolve_package_paths(urdf, profile.package_dirs)))
+    if profile.base != "fixed":
         raise ValueError("the sim supports fixed-base profiles only (upper body)")
     _convert_meshes(spec)
     _fix_degenerate_inertias(spec)
-    active = set(profile.active_joints)  # type: ignore[attr-defined]
-    locked = dict(profile.locked_joints)  # type: ignore[attr-defined]
+    active = set(profile.active_joints)
+    locked = dict(profile.locked_joints)
     for joint in list(spec.joints):
         if joint.name not in active and joint.name not in locked:
             locked[joint.name] = 0.0
@@ -238,37 +236,33 @@ MIMIC_ARMATURE = 1e-5
 """kg m^2 on each finger hinge: regularises the light finger links (tens of grams) under the coupling."""
 
 
-def mimic_joints(profile: object) -> tuple[object, ...]:
-    """The profile's sim-only finger joints (:class:`kagami.retarget.profile.MimicJoint`), all hands."""
-    return tuple(m for h in dict(getattr(profile, "hands", {})).values() for m in getattr(h, "mimic", ()))
-
-
-def _add_mimic_joints(spec: mujoco.MjSpec, profile: object) -> None:
-    """A hinge per mimic joint on its child body, held at offset + multiplier * q_driver (equality)."""
-    for m in mimic_joints(profile):
-        body = spec.body(m.child)  # type: ignore[attr-defined]
+def _add_mimic_joints(spec: mujoco.MjSpec, profile: RobotProfile) -> None:
+    """A hinge per mimic joint (:attr:`RobotProfile.mimic_joints`) on its child body, held at
+    offset + multiplier * q_driver (equality)."""
+    for m in profile.mimic_joints:
+        body = spec.body(m.child)
         if body is None:
-            raise KeyError(f"mimic joint {m.name!r}: link {m.child!r} is not in the model")  # type: ignore[attr-defined]
-        if spec.joint(m.name) is not None:  # type: ignore[attr-defined]
-            raise ValueError(f"mimic joint {m.name!r} already moves in the URDF")  # type: ignore[attr-defined]
-        if spec.joint(m.driver) is None:  # type: ignore[attr-defined]
-            raise KeyError(f"mimic joint {m.name!r}: driver {m.driver!r} is not an active joint")  # type: ignore[attr-defined]
+            raise KeyError(f"mimic joint {m.name!r}: link {m.child!r} is not in the model")
+        if spec.joint(m.name) is not None:
+            raise ValueError(f"mimic joint {m.name!r} already moves in the URDF")
+        if spec.joint(m.driver) is None:
+            raise KeyError(f"mimic joint {m.name!r}: driver {m.driver!r} is not an active joint")
         joint = body.add_joint()
-        joint.name = m.name  # type: ignore[attr-defined]
+        joint.name = m.name
         joint.type = mujoco.mjtJoint.mjJNT_HINGE
-        joint.axis = list(m.axis)  # type: ignore[attr-defined]
+        joint.axis = list(m.axis)
         joint.pos = [0.0, 0.0, 0.0]
         joint.armature = MIMIC_ARMATURE
-        if m.lower is not None and m.upper is not None:  # type: ignore[attr-defined]
+        if m.lower is not None and m.upper is not None:
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-            joint.range = [m.lower, m.upper]  # type: ignore[attr-defined]
+            joint.range = [m.lower, m.upper]
         eq = spec.add_equality()
-        eq.name = f"mimic/{m.name}"  # type: ignore[attr-defined]
+        eq.name = f"mimic/{m.name}"
         eq.type = mujoco.mjtEq.mjEQ_JOINT
         eq.objtype = mujoco.mjtObj.mjOBJ_JOINT
-        eq.name1 = m.name  # type: ignore[attr-defined]
-        eq.name2 = m.driver  # type: ignore[attr-defined]
-        eq.data = np.array([m.offset, m.multiplier] + [0.0] * 10)  # type: ignore[attr-defined]
+        eq.name1 = m.name
+        eq.name2 = m.driver
+        eq.data = np.array([m.offset, m.multiplier] + [0.0] * 10)
 
 
 # ---------------------------------------------------------------- collision pairs
@@ -295,32 +289,18 @@ def _rigid_group(model: mujoco.MjModel, rigid_joints: Iterable[str] = ()) -> np.
     return group
 
 
-def _disabled_by_profile(a: str, b: str, patterns: Iterable[tuple[str, str]]) -> bool:
-    """The profile's ``disabled_pairs`` are glob patterns, matched in either order."""
-    return any((fnmatch.fnmatchcase(a, p) and fnmatch.fnmatchcase(b, q)) or
-               (fnmatch.fnmatchcase(b, p) and fnmatch.fnmatchcase(a, q)) for p, q in patterns)
-
-
-def self_collision_pairs(profile: object, model: mujoco.MjModel, bodies: Iterable[str]) -> list[tuple[str, str]]:
-    """Link pairs to check: links with geometry (filtered by ``collision.links`` globs), minus pairs
-    rigidly attached to each other, parent/child links, SRDF- and profile-disabled pairs."""
-    col = profile.collision  # type: ignore[attr-defined]
-    if not col.enabled:
+def self_collision_pairs(profile: RobotProfile, model: mujoco.MjModel, bodies: Sequence[str]) -> list[tuple[str, str]]:
+    """Link pairs to check: :mod:`kagami.robot.pairs`' rule over the links with geometry, each link's
+    rigid body its nearest moving ancestor (the sim-only finger joints count as rigid)."""
+    if not profile.collision.enabled:
         return []
-    names = [b for b in bodies if not col.links or any(fnmatch.fnmatchcase(b, p) for p in col.links)]
-    disabled = srdf_disabled_pairs(profile.srdf_path) if col.use_srdf else set()  # type: ignore[attr-defined]
-    group = _rigid_group(model, (m.name for m in mimic_joints(profile)))  # type: ignore[attr-defined]
-    ids = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names}
-    pairs = []
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            ia, ib = ids[a], ids[b]
-            if group[ia] == group[ib] or frozenset((a, b)) in disabled or _disabled_by_profile(a, b, col.disabled_pairs):
-                continue
-            if group[model.body_parentid[group[ia]]] == group[ib] or group[model.body_parentid[group[ib]]] == group[ia]:
-                continue  # adjacent rigid groups: joined by one joint, their geometry touches by design
-            pairs.append((a, b))
-    return pairs
+    group = _rigid_group(model, (m.name for m in profile.mimic_joints))
+    links = []
+    for name in bodies:
+        body = group[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)]
+        links.append(Link(name, int(body), int(group[model.body_parentid[body]])))
+    kept, _ = select_pairs(links, PairRule.of(profile))
+    return [(bodies[i], bodies[j]) for i, j in kept]
 
 
 def _name_geoms(spec: mujoco.MjSpec) -> dict[str, list[str]]:
@@ -396,9 +376,9 @@ def _enable_self_collision(spec: mujoco.MjSpec, link_geoms: Mapping[str, list[st
                 spec.add_exclude(bodyname1=a, bodyname2=b)
 
 
-def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001, passive: bool = True,
+def build_model(profile: RobotProfile, scene: bool = False, *, timestep: float = 0.001, passive: bool = True,
                 self_collision: bool = True) -> SimModel:
-    """Compile the MuJoCo model of ``profile`` (a :class:`kagami.retarget.profile.RobotProfile`).
+    """Compile the MuJoCo model of ``profile``.
 
     ``scene`` adds a floor, a table with graspable objects and a bin; ``passive=False`` zeroes the
     URDF's joint damping and friction (pure rigid-body dynamics, e.g. to compare with Pinocchio);
@@ -406,12 +386,12 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     """
     if not timestep > 0:
         raise ValueError(f"timestep must be positive, got {timestep}")
-    joints = tuple(profile.active_joints)  # type: ignore[attr-defined]
-    unit = from_params(joints, profile.actuators)  # type: ignore[attr-defined]
+    joints = tuple(profile.active_joints)
+    unit = from_params(joints, profile.actuators)
     spec = robot_spec(profile)
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.modelname = str(getattr(profile, "name", "robot"))
+    spec.modelname = profile.name
     link_geoms = _name_geoms(spec)
     if not passive:
         for joint in spec.joints:
@@ -436,7 +416,7 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
     data = mujoco.MjData(model)
     data.qpos[qadr] = reference
     mujoco.mj_forward(model, data)
-    dropped = _near_pairs(model, data, pairs, link_geoms, float(profile.collision.safety_margin))  # type: ignore[attr-defined]
+    dropped = _near_pairs(model, data, pairs, link_geoms, float(profile.collision.safety_margin))
     for a, b in dropped:
         spec.add_exclude(bodyname1=a, bodyname2=b)
     if dropped:
@@ -445,22 +425,22 @@ def build_model(profile: object, scene: bool = False, *, timestep: float = 0.001
                    tuple(p for p in pairs if p not in dropped), tuple(dropped))
 
 
-def _reference(profile: object, model: mujoco.MjModel, joints: Sequence[str]) -> np.ndarray:
-    ref = dict(getattr(profile, "reference_posture", {}))
+def _reference(profile: RobotProfile, model: mujoco.MjModel, joints: Sequence[str]) -> np.ndarray:
+    ref = dict(profile.reference_posture)
     jid = [model.joint(n).id for n in joints]
     lo, hi = _limits(model, jid)
     return np.clip(np.array([ref.get(n, 0.0) for n in joints], dtype=float), lo, hi)
 
 
-def _finish(profile: object, model: mujoco.MjModel, joints: tuple[str, ...], unit: PositionControlUnit,
+def _finish(profile: RobotProfile, model: mujoco.MjModel, joints: tuple[str, ...], unit: PositionControlUnit,
             reference: np.ndarray, robot_names: set[str], objects: tuple[str, ...],
             pairs: tuple[tuple[str, str], ...], dropped: tuple[tuple[str, str], ...]) -> SimModel:
     jid = [model.joint(n).id for n in joints]
     lo, hi = _limits(model, jid)
-    vel = dict(getattr(profile, "velocity_limits", {}))
+    vel = dict(profile.velocity_limits)
     velocity = np.array([vel.get(n, np.inf) for n in joints], dtype=float)
     hands = {}
-    for side, hand in dict(getattr(profile, "hands", {})).items():
+    for side, hand in profile.hands.items():
         hands[side] = HandJoints(side, tuple(joints.index(j) for j in hand.joints), tuple(hand.open), tuple(hand.closed))
     robot = frozenset(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in robot_names)
     return SimModel(
@@ -470,4 +450,4 @@ def _finish(profile: object, model: mujoco.MjModel, joints: tuple[str, ...], uni
         actuator_ids=np.array([model.actuator(n).id for n in joints], dtype=int),
         lower=lo, upper=hi, velocity_limit=velocity, unit=unit, hands=hands, reference=reference,
         robot_bodies=robot, objects=objects, self_pairs=pairs, dropped_pairs=dropped,
-        locked=dict(profile.locked_joints))  # type: ignore[attr-defined]
+        locked=dict(profile.locked_joints))

@@ -65,7 +65,7 @@ class SimService:
             raise ValueError("rates must be positive")
         if cfg.state_hz > cfg.physics_hz:
             raise ValueError("--state-hz cannot exceed --physics-hz")
-        from kagami.retarget.profile import ProfileError, load_profile
+        from kagami.robot import ProfileError, load_profile
 
         try:
             profile = load_profile(cfg.profile)

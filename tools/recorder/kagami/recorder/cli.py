@@ -92,12 +92,11 @@ def record_main(argv: Sequence[str]) -> int:
     node = tool_node(args, "recorder", announce=True)
     poser = None
     if not args.no_robot:
-        from kagami.retarget.model import build_model
-        from kagami.retarget.profile import ProfileError, load_profile
+        from kagami.robot import ProfileError, build_model, load_profile
 
-        from .robot import RobotPoser
+        from .robot import RecordedRobot
         try:
-            poser = RobotPoser(build_model(load_profile(args.profile or node.robot)))
+            poser = RecordedRobot(build_model(load_profile(args.profile or node.robot)))
         except (ProfileError, OSError) as exc:
             print(f"kagami record: robot model not logged ({exc}); use --no-robot to silence", file=sys.stderr)
     rec = rr.RecordingStream("kagami", recording_id=f"kagami-{node.robot}-{time.time_ns()}")

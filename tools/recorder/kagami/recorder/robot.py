@@ -1,48 +1,41 @@
 """The robot posed over time in a recording: one mesh entity per visual geometry of the profile's
-URDF, moved by forward kinematics of each JointState (pure: no Zenoh)."""
+URDF, moved by forward kinematics of each JointState (:class:`kagami.robot.RobotPoser`; pure: no
+Zenoh)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import rerun as rr
 
 from kagami.protocol import JointState
-from kagami.retarget.model import RobotModel
+from kagami.robot import RobotPoser
+from kagami.robot.model import RobotModel
 
 MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf")
 
 
-@dataclass
-class RobotPoser:
-    robot: RobotModel
+class RecordedRobot:
+    """The robot's meshes as rerun entities; joints a state does not name keep their last value."""
 
-    def __post_init__(self) -> None:
-        self.data = self.robot.model.createData()
-        self.vdata = pin.GeometryData(self.robot.visual_model)
-        self.q = self.robot.q_reference.copy()
-        self.meshes = [g for g in self.robot.visual_model.geometryObjects
+    def __init__(self, robot: RobotModel) -> None:
+        self.poser = RobotPoser.of(robot)
+        self.q = robot.q_reference.copy()
+        self.meshes = [(i, g) for i, g in enumerate(robot.visual_model.geometryObjects)
                        if Path(g.meshPath).suffix.lower() in MESH_SUFFIXES and Path(g.meshPath).exists()]
-        self._index = {name: self.robot.idx_q(name) for name in self.robot.profile.active_joints}
 
     def static_logs(self) -> list[tuple[str, object]]:
         """Mesh assets, logged once as static data."""
-        return [(f"robot/{g.name}", rr.Asset3D(path=g.meshPath)) for g in self.meshes]
+        return [(f"robot/{g.name}", rr.Asset3D(path=g.meshPath)) for _, g in self.meshes]
 
     def pose_logs(self, state: JointState) -> list[tuple[str, object]]:
         """One transform per mesh for this joint state (unknown joint names are ignored)."""
-        for name, value in zip(state.names, state.q):
-            i = self._index.get(name)
-            if i is not None:
-                self.q[i] = value
-        pin.framesForwardKinematics(self.robot.model, self.data, self.q)
-        pin.updateGeometryPlacements(self.robot.model, self.data, self.robot.visual_model, self.vdata)
+        self.q, _ = self.poser.configuration(state.names, state.q, base=self.q)
+        placements = self.poser.geometry_placements(self.q)
         out = []
-        for g in self.meshes:
-            oMg = self.vdata.oMg[self.robot.visual_model.getGeometryId(g.name)]
+        for i, g in self.meshes:
+            oMg = placements[i]
             out.append((f"robot/{g.name}", rr.Transform3D(translation=np.asarray(oMg.translation),
                                                           mat3x3=np.asarray(oMg.rotation),
                                                           scale=np.asarray(g.meshScale))))

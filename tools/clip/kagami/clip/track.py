@@ -1,7 +1,8 @@
 """Offline retargeting of a whole keypoint clip and its quality metrics.
 
 Feeds a human-frame keypoint track (e.g. a BVH clip resampled by ``kagami.perception.bvh``) through
-the same :class:`Retargeter` the service runs, one CCLIK step per frame, and measures:
+the same :class:`~kagami.retarget.retargeter.Retargeter` the retarget service runs, one CCLIK step
+per frame, and measures:
 
 - hand and elbow position error after scaling: |p_robot(q_k) - p_r(t_k)| per frame (mm);
 - joint-limit violations: frames x joints outside [q_min, q_max] (must be 0);
@@ -18,11 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from kagami.protocol import DescriptorTarget, Header, TaskFrame
-
-from .collision import all_distances
-from .model import RobotModel
-from .retargeter import Retargeter
-from .scaling import human_lengths
+from kagami.retarget.collision import all_distances
+from kagami.retarget.retargeter import Retargeter
+from kagami.robot.model import RobotModel
+from kagami.robot.scaling import human_lengths
 
 HANDS = ("left_wrist", "right_wrist")
 ELBOWS = ("left_elbow", "right_elbow")

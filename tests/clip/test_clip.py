@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from kagami.retarget.cli import main
-from kagami.retarget.profile import load_profile
+from kagami.clip.cli import main
+from kagami.robot import load_profile
 from kagami.runtime.harness import shared_data
 
 
@@ -65,12 +65,12 @@ def test_cli_errors(tmp_path, capsys):
 def test_guard_slides_along_a_constraint_instead_of_freezing():
     """After a real clip pressed a shoulder against the torso hull, the hand must still reach its
     (reachable) final target: the guard removes only the approaching part of each step."""
+    from kagami.clip.track import task_frames
     from kagami.perception.bvh import descriptor_track, load_bvh
     from kagami.retarget.cclik import Target
-    from kagami.retarget.clip import task_frames
     from kagami.retarget.collision import all_distances
-    from kagami.retarget.model import build_model
     from kagami.retarget.retargeter import Retargeter
+    from kagami.robot import build_model
 
     path = shared_data("mocap", "bandai_namco", "dataset-2_wave-right-hand_normal_001.bvh")
     track = descriptor_track(load_bvh(path), 200.0, anchor="follow")

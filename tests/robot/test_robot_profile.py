@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 from kagami.retarget.collision import all_distances
-from kagami.retarget.profile import (ActuatorParams, ProfileError, build_model, list_profiles, load_profile)
+from kagami.robot import ActuatorParams, ProfileError, build_model, list_profiles, load_profile
 
-PROFILES = Path(__file__).resolve().parents[2] / "services/retarget/kagami/retarget/profiles"
+PROFILES = Path(__file__).resolve().parents[2] / "robot/kagami/robot/profiles"
 
 
 def test_shipped_profiles_are_listed():
@@ -107,7 +107,7 @@ def test_profile_from_path_and_validation(tmp_path):
 
 
 def test_fitted_capsule_contains_its_points():
-    from kagami.retarget.model import fit_capsule
+    from kagami.robot.geometry import fit_capsule
     rng = np.random.default_rng(2)
     pts = rng.normal(size=(400, 3)) * np.array([0.02, 0.03, 0.15]) + np.array([0.1, -0.2, 0.3])
     centre, axis, radius, half = fit_capsule(pts)
@@ -153,7 +153,7 @@ def test_hand_mimic_finger_joints_from_the_urdf(tmp_path):
 def test_a_misspelt_key_is_an_error_not_a_silent_default(tmp_path, table, key):
     import tomllib
 
-    from kagami.retarget.profile import ProfileError, load_profile, parse_profile
+    from kagami.robot import ProfileError, load_profile, parse_profile
     src = load_profile("talos").source
     data = tomllib.loads(src.read_text())
     node = data

@@ -1,9 +1,10 @@
-"""Link poses of the robot for a joint state: Pinocchio forward kinematics of the visual geometry.
+"""Link poses of the robot for a joint state: Pinocchio forward kinematics of the visual geometry,
+for drawing (the console's viser scene, the recorder's rerun entities).
 
-viser's URDF helper is too slow for 30 Hz on Talos (~16 ms per update), so the console computes
-every visual geometry's world placement itself (FK + geometry placements, a few µs) and moves one
-scene frame per geometry. Joint names come from the message; names the model does not know are
-counted, never guessed; joints absent from a message keep their neutral value.
+Computing every visual geometry's world placement directly (FK + geometry placements, a few µs) is
+what lets a viewer move one frame per geometry at 30 Hz (viser's URDF helper takes ~16 ms per update
+on Talos). Joint names come from the message; names the model does not know are reported, never
+guessed; joints absent from a message keep their base value (the reference posture by default).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+
+from .model import RobotModel
 
 
 @dataclass(frozen=True)
@@ -54,9 +57,14 @@ class RobotPoser:
         self.names = tuple(g.name for g in visual.geometryObjects)
         self.links = tuple(model.frames[g.parentFrame].name for g in visual.geometryObjects)
 
+    @staticmethod
+    def of(robot: RobotModel) -> RobotPoser:
+        """The poser of a reduced model, unnamed joints at its reference posture."""
+        return RobotPoser(robot.model, robot.visual_model, q_base=robot.q_reference)
+
     def configuration(self, names: Sequence[str], q: Sequence[float],
                       base: np.ndarray | None = None) -> tuple[np.ndarray, tuple[str, ...]]:
-        """Full q from named joint values, and the names the model does not have."""
+        """Full q from named joint values over ``base`` (default :attr:`q0`), and the names the model lacks."""
         full = (self.q0 if base is None else base).copy()
         unknown = []
         for name, value in zip(names, q):
@@ -69,11 +77,15 @@ class RobotPoser:
                 full[i] = value
         return full, tuple(unknown)
 
-    def placements(self, q: np.ndarray) -> np.ndarray:
-        """(G, 7) world placement [wxyz, xyz] of every visual geometry."""
+    def geometry_placements(self, q: np.ndarray) -> list[pin.SE3]:
+        """World placement of every visual geometry (in :attr:`names` order)."""
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateGeometryPlacements(self.model, self.data, self.visual, self.vdata)
-        return np.array([pose7(p) for p in self.vdata.oMg]).reshape(-1, 7)
+        return list(self.vdata.oMg)
+
+    def placements(self, q: np.ndarray) -> np.ndarray:
+        """(G, 7) world placement [wxyz, xyz] of every visual geometry."""
+        return np.array([pose7(p) for p in self.geometry_placements(q)]).reshape(-1, 7)
 
     def link_positions(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """World position of every frame (link) by name."""

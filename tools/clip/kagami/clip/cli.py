@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .native import BACKENDS
-from .profile import ProfileError, list_profiles, load_profile
+from kagami.retarget.native import BACKENDS
+from kagami.robot import ProfileError, list_profiles, load_profile
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -40,9 +40,9 @@ def _parser() -> argparse.ArgumentParser:
 def run(clip_path: Path, robot: str, rate: float, fps: float | None, anchor: str, measure_human: bool,
         distance_every: int, backend: str = "auto"):  # noqa: ANN201 - returns ClipResult
     from kagami.perception.bvh import descriptor_track, load_bvh
+    from kagami.robot.model import build_model
 
-    from .clip import retarget_track
-    from .model import build_model
+    from .track import retarget_track
 
     profile = load_profile(robot)
     clip = load_bvh(clip_path, fps=fps)
