@@ -1,7 +1,7 @@
 """The MuJoCo model of the Talos profile: joints, actuators, locking, collision pairs, dynamics.
 
-Dynamics are checked against Pinocchio on retarget's reduced model of the same profile: the mass
-matrix and gravity torques must agree (same URDF, same locked legs, same base).
+Dynamics are checked against Pinocchio on the reduced model (kagami.robot) of the same profile:
+the mass matrix and gravity torques must agree (same URDF, same locked legs, same base).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from kagami.sim.model import build_model
 
 @lru_cache(maxsize=None)
 def _models(robot: str):
-    """(profile, sim model without passive joint effects, retarget's Pinocchio model), built once."""
+    """(profile, sim model without passive joint effects, the reduced Pinocchio model), built once."""
     from kagami.robot import build_model as build_pinocchio
 
     profile = load_profile(robot)

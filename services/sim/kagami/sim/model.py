@@ -11,9 +11,9 @@ with MuJoCo's ``mj_inverse`` on exactly this model). Building steps:
    z up); locked joints removed and their bodies welded at the locked angle (as Pinocchio's
    reduced model does); joints neither active nor locked are locked at 0;
 3. one ``general`` actuator per active joint realising :mod:`kagami.sim.actuator`;
-4. collision filtering: the profile's self-collision pairs (the one pair rule of
-   :mod:`kagami.robot.pairs`, which retargeting's model applies too) collide through MuJoCo's broad phase; every other link pair gets an
-   ``exclude``; pairs already within the profile's safety margin at the reference posture are
+4. collision filtering: the profile's self-collision pairs (the pair rule of :mod:`kagami.robot.pairs`,
+   the one retargeting's model applies) collide through MuJoCo's broad phase; every other link pair
+   gets an ``exclude``; pairs already within the profile's safety margin at the reference posture are
    excluded too (listed in ``dropped_pairs``), as retargeting drops them;
 5. optionally the scene of the paper's first experiment (:mod:`kagami.sim.scene`);
 6. finger linkages: for a hand with ``mimic = true`` in the profile, each URDF joint carrying
