@@ -1,7 +1,7 @@
 """The MuJoCo model of the Talos profile: joints, actuators, locking, collision pairs, dynamics.
 
-Dynamics are checked against Pinocchio on retarget's reduced model of the same profile: the mass
-matrix and gravity torques must agree (same URDF, same locked legs, same base).
+Dynamics are checked against Pinocchio on the reduced model (kagami.robot) of the same profile:
+the mass matrix and gravity torques must agree (same URDF, same locked legs, same base).
 """
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.model import build_model
 
 
 @lru_cache(maxsize=None)
 def _models(robot: str):
-    """(profile, sim model without passive joint effects, retarget's Pinocchio model), built once."""
-    from kagami.retarget.model import build_model as build_pinocchio
+    """(profile, sim model without passive joint effects, the reduced Pinocchio model), built once."""
+    from kagami.robot import build_model as build_pinocchio
 
     profile = load_profile(robot)
     return profile, build_model(profile, passive=False), build_pinocchio(profile)

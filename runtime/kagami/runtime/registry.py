@@ -46,9 +46,7 @@ SERVICES: tuple[Service, ...] = (
         Command("headpose", "kagami.perception.cli:headpose_main", "offline head pan/tilt of a video file (CSV)"),)),
     Service("speech", "kagami.speech", 1),
     Service("sync", "kagami.sync", 2),
-    Service("retarget", "kagami.retarget", 3, (
-        Command("retarget", "kagami.retarget.cli:main",
-                "retarget a whole BVH clip offline and print quality metrics"),)),
+    Service("retarget", "kagami.retarget", 3),
     Service("servo", "kagami.servo", 4, (
         Command("servo", "kagami.servo.cli:main", "servo tools (identify the position control units)"),)),
     Service("sim", "kagami.sim", 5, (Command("sim", "kagami.sim.cli:main", "sim tools"),)),
@@ -57,6 +55,8 @@ SERVICES: tuple[Service, ...] = (
 """Every service of the stack, in start order."""
 
 TOOL_PACKAGES: tuple[ToolPackage, ...] = (
+    ToolPackage("clip", (
+        Command("retarget", "kagami.clip.cli:main", "retarget a whole BVH clip offline and print quality metrics"),)),
     ToolPackage("recorder", (
         Command("record", "kagami.recorder.cli:record_main", "record every stream to a rerun .rrd file"),
         Command("replay", "kagami.recorder.cli:replay_main", "feed a recording's human streams back into the stack"),

@@ -16,11 +16,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from kagami.protocol import JointReference, RetargetStatus, TaskFrame
+from kagami.robot import build_model, load_profile
 from kagami.runtime import Node, opt, run_service
 
-from .model import build_model
 from .native import Backend
-from .profile import load_profile
 from .retargeter import Reference, Retargeter
 
 
