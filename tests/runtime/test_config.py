@@ -66,3 +66,49 @@ def test_embedded_stack_defaults() -> None:
     with pytest.raises(ValueError, match="--connect"):
         zenoh_config(c.ZenohConfig(mode="client"), "sync")
 
+
+
+@dataclass(frozen=True)
+class Core:
+    gain: float = c.opt(2.0, "a core setting")
+    mode: Literal["a", "b"] = c.opt("a", "another")
+
+
+@dataclass(frozen=True)
+class WithCore:
+    first: int = c.opt(1, "an option of the service's own")
+    core: Core = c.nest(Core)
+    last: str = c.opt("z", "another one")
+
+
+def test_nested_core_settings_are_options_of_the_same_names(capsys: pytest.CaptureFixture[str]) -> None:
+    assert c.parse(WithCore, [], env={}) == WithCore()
+    cfg = c.parse(WithCore, ["--gain", "3", "--last", "y"], env={"KAGAMI_MODE": "b"})
+    assert cfg == WithCore(last="y", core=Core(gain=3.0, mode="b"))
+    assert c.env_names(WithCore, "KAGAMI") == ["KAGAMI_FIRST", "KAGAMI_GAIN", "KAGAMI_MODE", "KAGAMI_LAST"]
+    with pytest.raises(SystemExit):
+        c.parse(WithCore, ["--help"], env={})
+    out = capsys.readouterr().out
+    assert "a core setting [default: 2.0]" in out and "core options" not in out
+
+
+@dataclass(frozen=True)
+class WithProfile:
+    profile: str = c.profile_opt("robot profile")
+
+
+@pytest.mark.parametrize("service,cls", [("retarget", "RetargetConfig"), ("servo", "ServoConfig"),
+                                         ("sim", "SimConfig"), ("console", "ConsoleConfig"), ("demo", None)])
+def test_profile_defaults_from_robot(monkeypatch: pytest.MonkeyPatch, service: str, cls: str | None) -> None:
+    import importlib
+
+    config = getattr(importlib.import_module(f"kagami.{service}.service"), cls) if cls else WithProfile
+    monkeypatch.delenv("KAGAMI_ROBOT", raising=False)
+    monkeypatch.delenv(f"KAGAMI_{service.upper()}_PROFILE", raising=False)
+    assert parse_service_args(service, config, ["--robot", "g1"])[1].profile == "g1"
+    assert parse_service_args(service, config, [])[1].profile == "talos"  # the default --robot
+    assert parse_service_args(service, config, ["--robot", "g1", "--profile", "icub"])[1].profile == "icub"
+    monkeypatch.setenv("KAGAMI_ROBOT", "romeo")
+    assert parse_service_args(service, config, [])[1].profile == "romeo"
+    monkeypatch.setenv(f"KAGAMI_{service.upper()}_PROFILE", "talos")
+    assert parse_service_args(service, config, [])[1].profile == "talos"

@@ -2,8 +2,10 @@
 
 Every field of a config dataclass becomes a command-line flag ``--field-name`` and an environment
 variable ``<PREFIX>_FIELD_NAME``. Precedence: flag > environment > default. Field docs come from
-``field(metadata={"help": ...})``. Supported field types: str, int, float, bool, Path, tuples of
-str/float/int (comma-separated), ``Literal[...]`` and ``X | None``.
+``field(metadata={"help": ...})``. A field made with :func:`nest` holds a whole nested config
+whose fields are options of the same names (a core's settings inside its service's config).
+Supported field types: str, int, float, bool, Path, tuples of str/float/int (comma-separated),
+``Literal[...]`` and ``X | None``.
 """
 
 from __future__ import annotations
@@ -43,6 +45,13 @@ def opt(default: Any, help: str, **kw: Any) -> Any:
     return field(default=default, metadata={"help": help, **kw})
 
 
+def nest(cls: type) -> Any:
+    """A config field holding a whole config ``cls`` (e.g. a core's settings inside its service's
+    config) whose fields are options of the enclosing config: same flag and environment names (no
+    prefix), same help group. Their defaults and help come from ``cls`` itself."""
+    return field(default_factory=cls, metadata={"flatten": True, "inline": True})
+
+
 @dataclass(frozen=True)
 class ZenohConfig:
     """How a process joins the Zenoh network."""
@@ -66,6 +75,23 @@ class CommonConfig:
     log_format: Literal["text", "json"] = opt("text", "log line format")
     health_hz: float = opt(1.0, "ServiceHealth publication rate")
     zenoh: ZenohConfig = field(default_factory=ZenohConfig, metadata={"flatten": True})
+
+
+def profile_opt(help: str) -> Any:
+    """A service's ``--profile`` option (robot profile: a name or a .toml path): empty by default,
+    meaning the ``--robot`` namespace's profile (filled in by :func:`resolve_defaults`)."""
+    return opt("", f"{help} (default: the --robot namespace)", default_from="robot")
+
+
+def resolve_defaults(cfg: C, common: CommonConfig) -> C:
+    """``cfg`` with each option left empty that defaults from a common option (``default_from``,
+    e.g. ``--profile`` from ``--robot``) set to that option's value: an explicit value wins."""
+    filled = {}
+    for f in dataclasses.fields(cfg):  # type: ignore[arg-type]
+        source = f.metadata.get("default_from")
+        if source and not getattr(cfg, f.name):
+            filled[f.name] = getattr(common, source)
+    return dataclasses.replace(cfg, **filled) if filled else cfg  # type: ignore[type-var]
 
 
 def _flag(name: str) -> str:
@@ -144,11 +170,18 @@ def _child_prefix(f: dataclasses.Field, prefix: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser, cls: type, *, group: str | None = None, prefix: str = "") -> None:
-    """Add one flag per field of the dataclass ``cls`` (nested dataclasses flatten with a prefix)."""
-    target = parser.add_argument_group(group) if group else parser
+    """Add one flag per field of the dataclass ``cls`` (nested dataclasses flatten with a prefix, in
+    a group of their own unless :func:`nest`-ed)."""
+    _add_fields(parser, parser.add_argument_group(group) if group else parser, cls, prefix)
+
+
+def _add_fields(parser: argparse.ArgumentParser, target: Any, cls: type, prefix: str) -> None:
     for f in _fields(cls):
         if _nested(f):
-            add_arguments(parser, f.type, group=f"{f.name} options", prefix=_child_prefix(f, prefix))
+            if f.metadata.get("inline"):
+                _add_fields(parser, target, f.type, prefix)
+            else:
+                add_arguments(parser, f.type, group=f"{f.name} options", prefix=_child_prefix(f, prefix))
             continue
         name = prefix + f.name
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]

@@ -63,7 +63,8 @@ def parse_service_args(name: str, config_cls: type[C] | None, argv: Sequence[str
         cfgmod.add_arguments(parser, config_cls, group=f"{name} options")
     args = parser.parse_args(list(argv) if argv is not None else None)
     common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
-    service = cfgmod.build(config_cls, args, os.environ, env_prefix) if config_cls is not None else None
+    service = (cfgmod.resolve_defaults(cfgmod.build(config_cls, args, os.environ, env_prefix), common)
+               if config_cls is not None else None)
     return common, service
 
 
@@ -74,7 +75,11 @@ def run_service(name: str, config_cls: type[C], setup: Callable[[Node, C], Any],
     ``setup`` may return an object with a ``close()`` method, called on shutdown before the node
     closes (to stop the service's own threads or devices).
     """
-    common, service_cfg = parse_service_args(name, config_cls, argv, description)
+    try:
+        common, service_cfg = parse_service_args(name, config_cls, argv, description)
+    except ValueError as exc:  # a nested config (a core's settings) refused its values
+        print(f"kagami-{name}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     log = setup_logging(common.service_id or name, common.log_level, common.log_format)
     try:
         node = Node(name, common, log=log)
