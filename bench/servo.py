@@ -24,6 +24,8 @@ from kagami.protocol import JointReference, ServoCommand, ServoStatus
 from kagami.runtime.harness import ServiceProcess, TestBus
 from kagami.servo.robot import ServoRobot
 
+PROFILE = "talos"
+
 
 def stream(bus: TestBus, robot: ServoRobot, stop: threading.Event) -> None:
     names = list(robot.names)
@@ -49,14 +51,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=30.0, help="measured duration [default: 30]")
     parser.add_argument("--warmup", type=float, default=3.0, help="seconds before measuring [default: 3]")
     args = parser.parse_args(argv)
-    robot = ServoRobot.load("talos")
-    bus = TestBus(robot="bench")
+    robot = ServoRobot.load(PROFILE)
+    bus = TestBus(robot="bench")  # a key namespace of its own; the profile is named explicitly
     stop = threading.Event()
     procs: list[ServiceProcess] = []
     try:
-        procs.append(ServiceProcess(bus, "sim", []).wait_alive(60))
+        procs.append(ServiceProcess(bus, "sim", ["--profile", PROFILE]).wait_alive(60))
         status = bus.collect("servo/status", ServoStatus)
-        procs.append(ServiceProcess(bus, "servo", []).wait_alive(60))
+        procs.append(ServiceProcess(bus, "servo", ["--profile", PROFILE]).wait_alive(60))
         threading.Thread(target=stream, args=(bus, robot, stop), daemon=True).start()
         status.wait_for(lambda m: m.mode == "tracking", 30)
         cmd = bus.publisher("servo/command", ServoCommand)

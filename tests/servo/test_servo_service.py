@@ -20,6 +20,14 @@ def test_servo_refuses_to_start_without_unit_parameters(bus, start_service, tmp_
     assert "kagami servo identify" in p.output()
 
 
+def test_profile_defaults_from_the_robot_namespace(bus, start_service):
+    """``--robot g1`` alone loads the g1 profile (and so looks for g1's unit parameters, not shipped)."""
+    p = start_service("servo", "--robot", "g1", wait=False)
+    p.proc.wait(60)
+    assert p.proc.returncode == 2
+    assert "params/g1.json" in p.output()
+
+
 def test_without_robot_state_servo_publishes_no_commands(bus, start_service):
     commands = bus.collect("robot/command", JointCommand)
     status = bus.collect("servo/status", ServoStatus)

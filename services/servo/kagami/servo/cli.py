@@ -104,7 +104,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     ident = sub.add_parser("identify", help="identify the robot's position control units and write the parameter file",
                            description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ident.add_argument("--profile", default="talos", help="robot profile (name or .toml path) [default: talos]")
+    ident.add_argument("--profile", default="",
+                       help="robot profile (name or .toml path) [default: the --robot namespace]")
     ident.add_argument("--out", default="", help="parameter file to write [default: services/servo/params/<profile>.json]")
     ident.add_argument("--duration", type=float, default=10.0, help="excitation length, s [default: 10]")
     ident.add_argument("--amplitude", type=float, default=0.08, help="position step amplitude, rad [default: 0.08]")
@@ -122,8 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _node(args: argparse.Namespace) -> Node:
-    common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
+def _node(common: cfgmod.CommonConfig) -> Node:
     if not common.service_id:
         common = cfgmod.CommonConfig(**{**common.__dict__, "service_id": f"cli-servo-identify-{os.getpid()}"})
     return Node("cli-servo-identify", common, announce=False)
@@ -218,8 +218,9 @@ def _report(fit, robot: ServoRobot, compare: bool) -> None:  # noqa: ANN001
 
 
 def identify_main(args: argparse.Namespace) -> int:
+    common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
     try:
-        robot = ServoRobot.load(args.profile)
+        robot = ServoRobot.load(args.profile or common.robot)
     except ValueError as exc:
         print(f"kagami servo identify: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -227,7 +228,7 @@ def identify_main(args: argparse.Namespace) -> int:
         print("kagami servo identify: --duration, --amplitude, --hold and --rate must be positive", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out) if args.out else default_params_path(robot.profile.name)
-    node = _node(args)
+    node = _node(common)
     try:
         return run_identify(node, robot, args, out)
     except KeyboardInterrupt:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -29,7 +29,7 @@ import numpy as np
 from . import modes
 from .blend import Blend
 from .control import Gains, computed_torque, gravity_compensation, resolved_acceleration
-from .dynamics import Dynamics
+from .dynamics import Dynamics, Terms
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
 from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
@@ -50,28 +50,63 @@ dropped (``observer_states_dropped``) and the observer restarts."""
 
 @dataclass(frozen=True)
 class CoreConfig:
-    rate_hz: float = 200.0
-    kp: float = 100.0
-    ref_timeout_s: float = 0.1
-    state_timeout_s: float = 0.5
-    state_hold_s: float = 0.05
-    blend_s: float = 1.0
-    fifo_depth: int = 1
-    fifo_capacity: int = 8
-    observer_gain: float = 40.0
-    contact_threshold: float = 8.0
-    contact_release: float = 4.0
-    contact_ticks: int = 3
-    lead_s: float = 0.005
-    adaptive_lead: bool = True
-    predict_acceleration: bool = True
-    robot_period_s: float = 0.005
-    unit_delay_s: float = 0.001
-    strategy: Strategy | None = None
-    auto_start: bool = True
-    friction_model: bool = True
-    floating_damping: float = 3.0
-    ref_acc_max: float = 30.0
+    """The servo core's settings. Each is also an option of the servo service, same name and help
+    (``--rate-hz``, ``KAGAMI_SERVO_RATE_HZ``): the service config nests this one."""
+
+    rate_hz: float = field(default=200.0, metadata={
+        "help": "servo loop rate, Hz (robot/command is published once per tick)"})
+    kp: float = field(default=100.0, metadata={
+        "help": "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)"})
+    ref_timeout_s: float = field(default=0.1, metadata={
+        "help": "a reference older than this halts the servo (smooth hold)"})
+    state_timeout_s: float = field(default=0.5, metadata={
+        "help": "a robot state older than this makes the servo hold position and halt "
+                "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)"})
+    state_hold_s: float = field(default=0.05, metadata={
+        "help": "a robot state older than this (but not yet stale): hold the posture of the "
+                "last state by the robot's position loop until states come back, mode kept"})
+    blend_s: float = field(default=1.0, metadata={
+        "help": "duration of the smooth blend from the current posture on resume, s"})
+    fifo_depth: int = field(default=1, metadata={
+        "help": "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency: 1 tick = 5 ms)"})
+    fifo_capacity: int = field(default=8, metadata={
+        "help": "reference FIFO capacity; older entries are dropped"})
+    observer_gain: float = field(default=40.0, metadata={
+        "help": "momentum observer gain K_O, 1/s (detection time constant 1/K_O)"})
+    contact_threshold: float = field(default=8.0, metadata={
+        "help": "observer residual (max |r_i|, N m) that raises contact"})
+    contact_release: float = field(default=4.0, metadata={
+        "help": "residual below which the contact is considered gone (hysteresis)"})
+    contact_ticks: int = field(default=3, metadata={
+        "help": "consecutive samples above the threshold needed to raise contact"})
+    lead_s: float = field(default=0.005, metadata={
+        "help": "transformer prediction horizon, s, when it cannot be derived from the robot's "
+                "tick grid (remote robot clock) or --adaptive-lead is off"})
+    adaptive_lead: bool = field(default=True, metadata={
+        "help": "derive the prediction horizon from the robot's tick grid (state stamps): "
+                "(n - 1/2) robot periods, n = robot ticks until the command applies"})
+    predict_acceleration: bool = field(default=True, metadata={
+        "help": "transformer predicts the hold interval with the model's acceleration "
+                "for the commanded torque (else constant velocity)"})
+    robot_period_s: float = field(default=0.005, metadata={
+        "help": "the robot's control/state period, s (the sim's 200 Hz)"})
+    unit_delay_s: float = field(default=0.001, metadata={
+        "help": "the position control unit's own delay added to the horizon, s (the sim's "
+                "1 kHz units: one physics step)"})
+    strategy: Strategy = field(default="position", metadata={
+        "help": "transformer output: position (torque as a position offset τ/k_p, velocity command = "
+                "measured velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)"})
+    auto_start: bool = field(default=True, metadata={
+        "help": "enter tracking on the first fresh references after start-up (later: resume)"})
+    friction_model: bool = field(default=True, metadata={
+        "help": "use the URDF's joint damping/friction in the observer and as feed-forward"})
+    floating_damping: float = field(default=3.0, metadata={
+        "help": "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
+                "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
+                "gravity compensation"})
+    ref_acc_max: float = field(default=30.0, metadata={
+        "help": "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
+                "second differences spike under load); 0 = unbounded"})
 
 
 @dataclass(frozen=True)
@@ -99,6 +134,30 @@ class TickResult:
     velocity: np.ndarray | None
     tau: np.ndarray | None
     mode_changed: bool
+    trace: Any
+
+
+@dataclass(frozen=True)
+class Drained:
+    """One tick's inputs, taken from the input threads at once."""
+
+    state: Sample
+    """The newest robot state."""
+    commands: list[modes.Command]
+    """Operator commands since the last tick, oldest first."""
+    backlog: list[Sample]
+    """Every state since the last tick, oldest first (the newest is ``state``)."""
+    lost: bool
+    """States were dropped from the backlog (the observer restarts)."""
+
+
+@dataclass(frozen=True)
+class ModeTorque:
+    """The current mode's joint torque, the acceleration α its rigid-body part asks for, and the
+    trace the command carries."""
+
+    tau: np.ndarray
+    alpha: np.ndarray
     trace: Any
 
 
@@ -135,7 +194,7 @@ class ServoCore:
         self.limits = limits
         self.cfg = cfg
         self.gains = Gains.critical(cfg.kp)
-        self.strategy: Strategy = cfg.strategy or self.unit.default_strategy()
+        self.strategy: Strategy = cfg.strategy
         n = len(self.names)
         self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
         self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
@@ -255,24 +314,40 @@ class ServoCore:
             if all_finite(t.H, t.C, t.g):
                 self._observe(s, t.H, t.C, t.g)  # type: ignore[arg-type]
 
-    def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
-        if self._hold is None:
-            self._hold = q.copy()
-        self.stats["position_holds"] += 1
-        return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
-
-    def _late_state_hold(self, s: Sample, changed: bool) -> TickResult:
-        """The robot state is late (a stalled robot, sim or link) but not yet stale: command no torque
-        computed from an old state; the robot's own position loop holds the posture of the last state
-        (in halted, the halt posture) until states come back, then the mode goes on. Counted once per
-        gap in ``state_late_holds``."""
-        if self._late_hold is None:
-            self._late_hold = (self._hold if self.mode.mode == "halted" and self._hold is not None else s.q).copy()
-            self.stats["state_late_holds"] += 1
-        return TickResult(self._late_hold.copy(), np.zeros_like(self._late_hold), None, changed, s.trace)
-
     def tick(self, now_ns: int) -> TickResult | None:
         """One servo period; None until a first robot state has arrived."""
+        drained = self._drain()
+        if drained is None:
+            return None
+        s = drained.state
+        self.stats["ticks"] += 1
+        state_fresh = (now_ns - s.recv_ns) / 1e9 <= self.cfg.state_timeout_s
+        t, fault = self._dynamics(drained, observe=state_fresh)
+        ref = self.fifo.pop()
+        last = self.fifo.last_arrival_ns()
+        ref_fresh = ref is not None and last is not None and (now_ns - last) / 1e9 <= self.cfg.ref_timeout_s
+        inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
+                                  contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
+        changed = self._update_mode(inputs, drained.commands, s.q, now_ns)
+        self.tracking_error_max = 0.0
+        mode = self.mode.mode
+        if mode == "estop" or t is None or not state_fresh:
+            return self._position_hold(s.q, s.trace, changed)
+        if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
+            return self._late_state_hold(s, changed, now_ns)
+        self._states_back(now_ns)
+        if mode == "tracking":
+            assert ref is not None
+            torque = self._tracking(s, t, ref, now_ns)
+        elif mode == "floating":
+            torque = self._floating(s, t)
+        else:
+            torque = self._halted(s, t)
+        return self._command(s, torque, ref_fresh, changed, now_ns)
+
+    # ------------------------------------------------------------ the tick's steps
+    def _drain(self) -> Drained | None:
+        """Take this tick's inputs (operator commands are taken, and dropped, before a first state)."""
         with self._lock:
             s = self._state
             commands = list(self._commands)
@@ -280,84 +355,107 @@ class ServoCore:
             backlog = list(self._backlog)
             self._backlog.clear()
             lost, self._backlog_lost = self._backlog_lost, False
-        if s is None:
-            return None
-        self.stats["ticks"] += 1
-        state_fresh = (now_ns - s.recv_ns) / 1e9 <= self.cfg.state_timeout_s
-        fault = None
+        return None if s is None else Drained(s, commands, backlog, lost)
+
+    def _dynamics(self, d: Drained, *, observe: bool) -> tuple[Terms | None, str | None]:
+        """Dynamics terms at the newest state, and the observer fed with every state since the last
+        tick (when ``observe``: the state is fresh); no terms and a fault when they are not finite."""
+        s = d.state
         try:
             t = self.dyn.terms(s.q, s.qd, coriolis_matrix=True)
             if not all_finite(t.H, t.c, t.g, t.C):
                 raise FloatingPointError("non-finite dynamics terms")
-            if state_fresh:
-                self._observe_backlog(backlog, lost)
+            if observe:
+                self._observe_backlog(d.backlog, d.lost)
                 self._observe(s, t.H, t.C, t.g)  # type: ignore[arg-type]
         except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
-            fault, t = f"non-finite dynamics: holding ({exc})", None
-        ref = self.fifo.pop()
-        last = self.fifo.last_arrival_ns()
-        ref_fresh = ref is not None and last is not None and (now_ns - last) / 1e9 <= self.cfg.ref_timeout_s
-        inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
-                                  contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
+            return None, f"non-finite dynamics: holding ({exc})"
+        return t, None
+
+    def _update_mode(self, inputs: modes.ModeInputs, commands: list[modes.Command], q: np.ndarray,
+                     now_ns: int) -> bool:
+        """Step the mode state machine once per operator command (once without); True when the mode
+        or its reason changed."""
         before = self.mode
         for c in commands or [None]:
             self.mode = modes.step(self.mode, inputs, c, now_ns)
         if self.mode.mode == "floating" and before.mode != "floating":
             self.mode = replace(self.mode, reason=f"contact detected ({self.residual_joint}: {self.residual:.1f} N·m)")
-        changed = (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
         if self.mode.mode != before.mode:
             self.stats["mode_changes"] += 1
-            self._enter(self.mode.mode, s.q, now_ns)
-        self.tracking_error_max = 0.0
-        mode = self.mode.mode
-        if mode == "estop" or t is None or not state_fresh:
-            return self._position_hold(s.q, s.trace, changed)
-        if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
-            if self._late_since_ns is None:
-                self._late_since_ns = now_ns
-            return self._late_state_hold(s, changed)
+            self._enter(self.mode.mode, q, now_ns)
+        return (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
+
+    def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
+        """Estop, or no trustworthy state: the robot's own position loop holds the latched posture."""
+        if self._hold is None:
+            self._hold = q.copy()
+        self.stats["position_holds"] += 1
+        return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
+
+    def _late_state_hold(self, s: Sample, changed: bool, now_ns: int) -> TickResult:
+        """The robot state is late (a stalled robot, sim or link) but not yet stale: command no torque
+        computed from an old state; the robot's own position loop holds the posture of the last state
+        (in halted, the halt posture) until states come back, then the mode goes on. Counted once per
+        gap in ``state_late_holds``."""
+        if self._late_since_ns is None:
+            self._late_since_ns = now_ns
+        if self._late_hold is None:
+            self._late_hold = (self._hold if self.mode.mode == "halted" and self._hold is not None else s.q).copy()
+            self.stats["state_late_holds"] += 1
+        return TickResult(self._late_hold.copy(), np.zeros_like(self._late_hold), None, changed, s.trace)
+
+    def _states_back(self, now_ns: int) -> None:
+        """A timely state: end any late-state hold."""
         if self._late_since_ns is not None and self._blend is not None:
             # the robot held still through the late states: the resume blend pauses with it, so the
             # command goes on from where the blend was instead of stepping by the time it lost
             self._blend = self._blend.paused(now_ns - self._late_since_ns)
         self._late_since_ns = None
         self._late_hold = None
-        if mode == "tracking":
-            assert ref is not None
-            q_r, qd_r, clamped = clamp_reference(self.limits, ref.q, ref.qd)
-            qdd_r, bounded = bound_acceleration(ref.third, self.cfg.ref_acc_max)
-            self.stats["ref_clamped"] += int(clamped > 0)
-            self.stats["ref_acc_bounded"] += int(bounded > 0)
-            if self._blend is not None:
-                if self._blend.done(now_ns):
-                    self._blend = None
-                else:
-                    q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
-            alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
-            tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(q_r, qd_r, s.q, s.qd)
-            self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
-            trace = ref.trace
-        elif mode == "floating":
-            # gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
-            # pushed arm comes to rest instead of coasting into its limits
-            alpha = -self.cfg.floating_damping * s.qd
-            tau = gravity_compensation(t.g) + t.H @ alpha
-            trace = s.trace
-        else:  # halted: hold the posture at halt time (or at start-up), zero velocity
-            if self._hold is None:
-                self._hold = s.q.copy()
-            zero = np.zeros_like(s.q)
-            alpha = resolved_acceleration(self.gains, self._hold, zero, zero, s.q, s.qd)
-            tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(self._hold, zero, s.q, s.qd)
-            trace = s.trace
-        tau_raw = tau
-        tau, nsat = saturate_torque(self.limits, tau)
-        nsat_mask = tau != tau_raw
+
+    def _tracking(self, s: Sample, t: Terms, ref: Sample, now_ns: int) -> ModeTorque:
+        """Computed torque (Eqs. 20-22) on the reference clamped to the limits, blended from the
+        posture at resume, plus the friction feed-forward."""
+        q_r, qd_r, clamped = clamp_reference(self.limits, ref.q, ref.qd)
+        qdd_r, bounded = bound_acceleration(ref.third, self.cfg.ref_acc_max)
+        self.stats["ref_clamped"] += int(clamped > 0)
+        self.stats["ref_acc_bounded"] += int(bounded > 0)
+        if self._blend is not None:
+            if self._blend.done(now_ns):
+                self._blend = None
+            else:
+                q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
+        alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
+        tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(q_r, qd_r, s.q, s.qd)
+        self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
+        return ModeTorque(tau, alpha, ref.trace)
+
+    def _floating(self, s: Sample, t: Terms) -> ModeTorque:
+        """Gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
+        pushed arm comes to rest instead of coasting into its limits."""
+        alpha = -self.cfg.floating_damping * s.qd
+        return ModeTorque(gravity_compensation(t.g) + t.H @ alpha, alpha, s.trace)
+
+    def _halted(self, s: Sample, t: Terms) -> ModeTorque:
+        """Computed torque holding the posture at halt time (or at start-up) with zero velocity."""
+        if self._hold is None:
+            self._hold = s.q.copy()
+        zero = np.zeros_like(s.q)
+        alpha = resolved_acceleration(self.gains, self._hold, zero, zero, s.q, s.qd)
+        tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(self._hold, zero, s.q, s.qd)
+        return ModeTorque(tau, alpha, s.trace)
+
+    def _command(self, s: Sample, m: ModeTorque, ref_fresh: bool, changed: bool, now_ns: int) -> TickResult:
+        """Saturate the mode's torque and transform it into the position command; a non-finite
+        command halts the servo and holds position instead."""
+        tau, nsat = saturate_torque(self.limits, m.tau)
+        nsat_mask = tau != m.tau
         self.stats["torque_saturated"] += int(nsat > 0)
         self.lead_s = self.grid.horizon_s(s.stamp_ns, now_ns) if self.cfg.adaptive_lead else self.cfg.lead_s
         # the acceleration the rigid-body part of the torque asks for is α itself (Eq. 20 with the
         # friction feed-forward cancelling friction); bounded, and never through a saturated joint
-        qdd = np.where(nsat_mask, 0.0, np.clip(alpha, -ACC_PREDICT_MAX, ACC_PREDICT_MAX)) \
+        qdd = np.where(nsat_mask, 0.0, np.clip(m.alpha, -ACC_PREDICT_MAX, ACC_PREDICT_MAX)) \
             if self.cfg.predict_acceleration else None
         pos, vel = transform(self.unit, tau, s.q, s.qd, strategy=self.strategy, lead_s=self.lead_s, qdd=qdd)
         if not all_finite(pos, vel, tau):
@@ -368,7 +466,7 @@ class ServoCore:
             if self.mode.mode != before.mode:
                 self._enter(self.mode.mode, s.q, now_ns)
             return self._position_hold(s.q, s.trace, True)
-        return TickResult(pos, vel, tau, changed, trace)
+        return TickResult(pos, vel, tau, changed, m.trace)
 
     def _enter(self, mode: str, q: np.ndarray, now_ns: int) -> None:
         if mode == "tracking":

@@ -9,15 +9,13 @@ change. The control logic is :mod:`kagami.servo.core`; see services/servo/README
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
-from kagami.runtime.config import opt
+from kagami.runtime.config import nest, opt, profile_opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
@@ -26,48 +24,13 @@ from .robot import ServoRobot, default_params_path
 from .transformer import UnitParams
 
 
-_CORE = CoreConfig()
-"""The servo core's defaults: the options below take theirs from it (one source of truth)."""
-
-
 @dataclass(frozen=True)
 class ServoConfig:
-    profile: str = opt("talos", "robot profile: a name (talos) or a path to a profile .toml")
+    profile: str = profile_opt("robot profile: a name (talos) or a path to a profile .toml")
     unit_params: str = opt("", "identified position-control-unit parameters (JSON from `kagami servo identify`); "
                                "default: services/servo/params/<profile>.json")
-    rate_hz: float = opt(_CORE.rate_hz, "servo loop rate, Hz (robot/command is published once per tick)")
-    kp: float = opt(_CORE.kp, "resolved-acceleration position gain k_p, 1/s^2 (k_v = 2 sqrt(k_p), Eq. 22)")
-    ref_timeout_s: float = opt(_CORE.ref_timeout_s, "a reference older than this halts the servo (smooth hold)")
-    state_timeout_s: float = opt(_CORE.state_timeout_s, "a robot state older than this makes the servo hold position and halt "
-                                       "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)")
-    state_hold_s: float = opt(_CORE.state_hold_s, "a robot state older than this (but not yet stale): hold the posture of the "
-                                    "last state by the robot's position loop until states come back, mode kept")
-    blend_s: float = opt(_CORE.blend_s, "duration of the smooth blend from the current posture on resume, s")
-    fifo_depth: int = opt(_CORE.fifo_depth, "reference FIFO priming depth, ticks (absorbs arrival jitter; adds latency: 1 tick = 5 ms)")
-    fifo_capacity: int = opt(_CORE.fifo_capacity, "reference FIFO capacity; older entries are dropped")
-    observer_gain: float = opt(_CORE.observer_gain, "momentum observer gain K_O, 1/s (detection time constant 1/K_O)")
-    contact_threshold: float = opt(_CORE.contact_threshold, "observer residual (max |r_i|, N m) that raises contact")
-    contact_release: float = opt(_CORE.contact_release, "residual below which the contact is considered gone (hysteresis)")
-    contact_ticks: int = opt(_CORE.contact_ticks, "consecutive samples above the threshold needed to raise contact")
-    lead_s: float = opt(_CORE.lead_s, "transformer prediction horizon, s, when it cannot be derived from the robot's "
-                               "tick grid (remote robot clock) or --adaptive-lead is off")
-    adaptive_lead: bool = opt(_CORE.adaptive_lead, "derive the prediction horizon from the robot's tick grid (state stamps): "
-                                    "(n - 1/2) robot periods, n = robot ticks until the command applies")
-    predict_acceleration: bool = opt(_CORE.predict_acceleration, "transformer predicts the hold interval with the model's acceleration "
-                                           "for the commanded torque (else constant velocity)")
-    robot_period_s: float = opt(_CORE.robot_period_s, "the robot's control/state period, s (the sim's 200 Hz)")
-    unit_delay_s: float = opt(_CORE.unit_delay_s, "the position control unit's own delay added to the horizon, s (the sim's "
-                                     "1 kHz units: one physics step)")
-    strategy: Literal["position", "velocity"] = opt(
-        "position", "transformer output: position (torque as a position offset τ/k_p, velocity command = measured "
-                    "velocity) or velocity (the paper's: actual position + velocity command q̇ + τ/k_f)")
-    auto_start: bool = opt(_CORE.auto_start, "enter tracking on the first fresh references after start-up (later: resume)")
-    friction_model: bool = opt(_CORE.friction_model, "use the URDF's joint damping/friction in the observer and as feed-forward")
-    floating_damping: float = opt(_CORE.floating_damping, "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
-                                       "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
-                                       "gravity compensation")
-    ref_acc_max: float = opt(_CORE.ref_acc_max, "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
-                                    "second differences spike under load); 0 = unbounded")
+    core: CoreConfig = nest(CoreConfig)
+    """The core's settings, options of the same names (``--rate-hz``, ``--kp``, ...)."""
     torque_scale: float = opt(1.0, "scale of the URDF effort limits used for torque saturation")
     phase_lock_s: float = opt(3.0, "at start, wait up to this long for the robot state and start the loop just "
                                    "after it (same-host robot or sim); 0 = start at once")
@@ -82,7 +45,7 @@ class ServoService:
     """Wiring of :class:`ServoCore` to the bus: handlers store inputs, the rate loop runs the tick."""
 
     def __init__(self, node: Node, cfg: ServoConfig) -> None:
-        if not (cfg.rate_hz > 0 and cfg.status_hz > 0):
+        if not (cfg.core.rate_hz > 0 and cfg.status_hz > 0):
             raise ValueError("rates must be positive")
         self.node = node
         self.cfg = cfg
@@ -91,10 +54,8 @@ class ServoService:
         if not path.is_file():
             raise ValueError(f"no unit parameter file {path}: run `kagami servo identify` with the robot (or sim) up")
         unit = UnitParams.load(path)
-        # every core setting is a service option of the same name: copy them all (none can be missed)
-        core_cfg = CoreConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(CoreConfig)})
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
-                              core_cfg)
+                              cfg.core)
         self.names = list(self.robot.names)
         self.status_period_ns = int(1e9 / cfg.status_hz)
         self.next_status_ns = 0
@@ -107,7 +68,7 @@ class ServoService:
         node.subscribe("servo/command", ServoCommand, self._on_command)
         node.add_counters(self.core.counters)
         self._phase_lock(cfg.phase_lock_s)
-        node.rate_loop(cfg.rate_hz, self.tick, name="servo")
+        node.rate_loop(cfg.core.rate_hz, self.tick, name="servo")
         node.log.info("servo ready", extra={"profile": self.robot.profile.name, "joints": len(self.names),
                                             "params": path.name, "strategy": self.core.strategy})
 

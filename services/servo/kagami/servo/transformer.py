@@ -30,7 +30,7 @@ from typing import Literal
 
 import numpy as np
 
-Strategy = Literal["velocity", "position"]
+Strategy = Literal["position", "velocity"]
 FORMAT = "kagami-servo-unit-params/1"
 
 
