@@ -132,7 +132,7 @@ def _speech(seq: int, spec) -> SpeechCommand:
 
 
 def test_synchronizer_frame_fields_and_origin() -> None:
-    sync = Synchronizer(SyncSettings(delay_ns=100 * MS, nudge_ramp_ns=0))
+    sync = Synchronizer(SyncSettings(delay_s=0.1, nudge_ramp_s=0))
     for k in range(6):
         t = T0 + k * 70 * MS
         sync.on_keypoints(_kp(k, t, [[0.1 * k, 0, 1.0]]), t + MS, W0 + (t - T0) + MS)
@@ -150,7 +150,7 @@ def test_synchronizer_frame_fields_and_origin() -> None:
 
 
 def test_synchronizer_nudges_from_speech() -> None:
-    sync = Synchronizer(SyncSettings(nudge_ramp_ns=0))
+    sync = Synchronizer(SyncSettings(nudge_ramp_s=0))
     nudge = NudgeSpec(descriptor="right_wrist", displacement=[0.0, 0.0, 0.03])
     assert sync.on_speech(_speech(0, nudge), T0) == "nudge"
     assert sync.on_speech(_speech(0, nudge), T0) == "duplicate"
@@ -170,7 +170,7 @@ def test_synchronizer_nudges_from_speech() -> None:
 
 
 def test_untracked_head_invalidates_the_head_part() -> None:
-    sync = Synchronizer(SyncSettings(delay_ns=0))
+    sync = Synchronizer(SyncSettings(delay_s=0))
 
     def head(seq, t, tracked=True):
         return HeadPose(header=Header(source="face", seq=seq, stamp_ns=t, wall_ns=W0 + (t - T0)), pan=0.1 * seq,
@@ -184,7 +184,7 @@ def test_untracked_head_invalidates_the_head_part() -> None:
 
 
 def test_descriptor_missing_from_newest_keypoints_is_omitted() -> None:
-    sync = Synchronizer(SyncSettings(delay_ns=0))
+    sync = Synchronizer(SyncSettings(delay_s=0))
     sync.on_keypoints(_kp(0, T0, [[0, 0, 0], [1, 1, 1]], names=("right_wrist", "left_wrist")), T0, W0)
     sync.on_keypoints(_kp(1, T0 + 70 * MS, [[0, 0, 0]]), T0 + 70 * MS, W0 + 70 * MS)
     f = sync.build(T0 + 35 * MS).message(Header(source="s", seq=0, stamp_ns=1, wall_ns=1))

@@ -28,7 +28,7 @@ def test_interpolated_frames_match_recorded_motion() -> None:
     while k < clip.n_frames:
         used.append(k)
         k += int(rng.choice([2, 2, 3]))  # 15 Hz or 10 Hz spacing: a jittered ~14 Hz stream
-    sync = Synchronizer(SyncSettings(delay_ns=0, capacity=len(used), body_timeout_ns=10 ** 12))
+    sync = Synchronizer(SyncSettings(delay_s=0, buffer_size=len(used), body_timeout_s=1000.0))
     for seq, f in enumerate(used):
         t = T0 + int(round(f * dt * 1e9))
         msg = BodyKeypoints(header=Header(source="mocap", seq=seq, stamp_ns=t, wall_ns=t),

@@ -26,20 +26,61 @@ MAX_DESCRIPTORS = 64
 """TaskFrame carries at most this many descriptors."""
 
 
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
 @dataclass(frozen=True)
 class SyncSettings:
-    """Everything the synchronizer needs, in nanoseconds and metres."""
+    """Everything the synchronizer needs, in seconds and metres (its ``*_ns`` properties: the same
+    durations in nanoseconds, the unit it computes in). Each is also an option of the sync service,
+    same name and help (``--delay-s``, ``KAGAMI_SYNC_DELAY_S``): the service config nests this one."""
 
-    delay_ns: int = 100_000_000
-    max_extrapolation_ns: int = 100_000_000
-    body_timeout_ns: int = 500_000_000
-    head_timeout_ns: int = 500_000_000
-    capacity: int = 32
-    clock: ClockMode = "auto"
-    clock_tolerance_ns: int = 5_000_000
-    nudge_ramp_ns: int = 300_000_000
-    max_offset_m: float = 0.3
-    nudge_descriptors: tuple[str, ...] = ("left_wrist", "right_wrist")
+    delay_s: float = field(default=0.1, metadata={
+        "help": "target time = now - delay: how far in the past frames are built (s)"})
+    max_extrapolation_s: float = field(default=0.1, metadata={
+        "help": "longest extrapolation past the newest sample before holding (s)"})
+    body_timeout_s: float = field(default=0.5, metadata={
+        "help": "keypoints older than this mark the body part invalid (s)"})
+    head_timeout_s: float = field(default=0.5, metadata={
+        "help": "head poses older than this mark the head part invalid (s)"})
+    buffer_size: int = field(default=32, metadata={
+        "help": "samples kept per stream"})
+    clock: ClockMode = field(default="auto", metadata={
+        "help": "how source stamps map to this host's clock: auto (same host: stamps, else measured offset), "
+                "source, receive or offset"})
+    clock_tolerance_s: float = field(default=0.005, metadata={
+        "help": "same-host detection and future-stamp tolerance (s)"})
+    nudge_ramp_s: float = field(default=0.3, metadata={
+        "help": "a nudge's offset change is ramped over this time (s, 0: step)"})
+    max_nudge_offset_m: float = field(default=0.3, metadata={
+        "help": "longest accumulated nudge offset per descriptor (m)"})
+    nudge_descriptors: tuple[str, ...] = field(default=("left_wrist", "right_wrist"), metadata={
+        "help": "descriptors speech may nudge"})
+
+    @property
+    def delay_ns(self) -> int:
+        return _ns(self.delay_s)
+
+    @property
+    def max_extrapolation_ns(self) -> int:
+        return _ns(self.max_extrapolation_s)
+
+    @property
+    def body_timeout_ns(self) -> int:
+        return _ns(self.body_timeout_s)
+
+    @property
+    def head_timeout_ns(self) -> int:
+        return _ns(self.head_timeout_s)
+
+    @property
+    def clock_tolerance_ns(self) -> int:
+        return _ns(self.clock_tolerance_s)
+
+    @property
+    def nudge_ramp_ns(self) -> int:
+        return _ns(self.nudge_ramp_s)
 
 
 @dataclass(frozen=True)
@@ -86,11 +127,12 @@ class Synchronizer:
         if s.delay_ns < 0 or s.max_extrapolation_ns < 0:
             raise ValueError("delay and extrapolation limit must not be negative")
         self.settings = s
-        self.body = Stream(StreamSettings("body", s.body_timeout_ns, s.max_extrapolation_ns, s.capacity, s.clock,
+        self.delay_ns = s.delay_ns
+        self.body = Stream(StreamSettings("body", s.body_timeout_ns, s.max_extrapolation_ns, s.buffer_size, s.clock,
                                           s.clock_tolerance_ns))
-        self.head = Stream(StreamSettings("head", s.head_timeout_ns, s.max_extrapolation_ns, s.capacity, s.clock,
+        self.head = Stream(StreamSettings("head", s.head_timeout_ns, s.max_extrapolation_ns, s.buffer_size, s.clock,
                                           s.clock_tolerance_ns))
-        self.nudges = NudgeAccumulator(s.nudge_ramp_ns, s.max_offset_m)
+        self.nudges = NudgeAccumulator(s.nudge_ramp_ns, s.max_nudge_offset_m)
         self._speech_seen: deque[tuple[str, int]] = deque(maxlen=128)
         self._frame_name = "human"
         self.counts: Counter[str] = Counter()
@@ -144,7 +186,7 @@ class Synchronizer:
 
     def build(self, now_ns: int) -> BuiltFrame:
         """The frame for target time ``now - delay``."""
-        target = max(now_ns - self.settings.delay_ns, 0)
+        target = max(now_ns - self.delay_ns, 0)
         body = self.body.at(target, now_ns)
         head = self.head.at(target, now_ns)
         origin = body.newest.tag if body is not None else head.newest.tag if head is not None else None

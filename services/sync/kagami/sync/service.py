@@ -13,10 +13,9 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import Literal
 
 from kagami.protocol import BodyKeypoints, HeadPose, ServoCommand, SpeechCommand, TaskFrame
-from kagami.runtime.config import opt
+from kagami.runtime.config import nest, opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
@@ -26,34 +25,24 @@ from .core import Synchronizer, SyncSettings
 @dataclass(frozen=True)
 class SyncConfig:
     rate_hz: float = opt(200.0, "task frame publication rate (Hz)")
-    delay_s: float = opt(0.1, "target time = now - delay: how far in the past frames are built (s)")
-    max_extrapolation_s: float = opt(0.1, "longest extrapolation past the newest sample before holding (s)")
-    body_timeout_s: float = opt(0.5, "keypoints older than this mark the body part invalid (s)")
-    head_timeout_s: float = opt(0.5, "head poses older than this mark the head part invalid (s)")
-    buffer_size: int = opt(32, "samples kept per stream")
-    clock: Literal["auto", "source", "receive", "offset"] = opt(
-        "auto", "how source stamps map to this host's clock: auto (same host: stamps, else measured offset), "
-                "source, receive or offset")
-    clock_tolerance_s: float = opt(0.005, "same-host detection and future-stamp tolerance (s)")
-    nudge_ramp_s: float = opt(0.3, "a nudge's offset change is ramped over this time (s, 0: step)")
-    max_nudge_offset_m: float = opt(0.3, "longest accumulated nudge offset per descriptor (m)")
-    nudge_descriptors: tuple[str, ...] = opt(("left_wrist", "right_wrist"), "descriptors speech may nudge")
+    core: SyncSettings = nest(SyncSettings)
+    """The synchronizer's settings, options of the same names (``--delay-s``, ``--buffer-size``, ...)."""
+
+
+POSITIVE = ("rate_hz", "body_timeout_s", "head_timeout_s", "max_nudge_offset_m")
+NOT_NEGATIVE = ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s")
 
 
 def settings(cfg: SyncConfig) -> SyncSettings:
-    """Service options -> core settings (validated)."""
-    for name in ("rate_hz", "body_timeout_s", "head_timeout_s", "max_nudge_offset_m"):
-        if not getattr(cfg, name) > 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
-    for name in ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s"):
-        if getattr(cfg, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {getattr(cfg, name)}")
-    ns = lambda s: int(round(s * 1e9))  # noqa: E731
-    return SyncSettings(delay_ns=ns(cfg.delay_s), max_extrapolation_ns=ns(cfg.max_extrapolation_s),
-                        body_timeout_ns=ns(cfg.body_timeout_s), head_timeout_ns=ns(cfg.head_timeout_s),
-                        capacity=cfg.buffer_size, clock=cfg.clock, clock_tolerance_ns=ns(cfg.clock_tolerance_s),
-                        nudge_ramp_ns=ns(cfg.nudge_ramp_s), max_offset_m=cfg.max_nudge_offset_m,
-                        nudge_descriptors=cfg.nudge_descriptors)
+    """The core's settings, validated (errors name the options)."""
+    values = {**vars(cfg.core), "rate_hz": cfg.rate_hz}
+    for name in POSITIVE:
+        if not values[name] > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {values[name]}")
+    for name in NOT_NEGATIVE:
+        if values[name] < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {values[name]}")
+    return cfg.core
 
 
 class Sync:
