@@ -35,9 +35,16 @@ from .face import Box, FaceTracker, TrackerConfig
 
 @dataclass(frozen=True)
 class AngleConfig:
-    focal_px: float | None = None
-    pan_sign: float = 1.0
-    tilt_sign: float = 1.0
+    """How box displacements become angles; each is also a perception service option of the same
+    name and help (``--focal-px``, ``KAGAMI_PERCEPTION_FOCAL_PX``): the service config nests this one."""
+
+    focal_px: float | None = field(default=None, metadata={
+        "help": "face tracker focal length in pixels (default: the frame width)"})
+    pan_sign: float = field(default=1.0, metadata={
+        "help": "+1: face moving to the image right is pan > 0 (camera facing the operator); "
+                "-1 for a mirrored camera"})
+    tilt_sign: float = field(default=1.0, metadata={
+        "help": "+1: face moving up in the image is tilt > 0"})
 
     def __post_init__(self) -> None:
         if self.focal_px is not None and not (math.isfinite(self.focal_px) and self.focal_px > 0):

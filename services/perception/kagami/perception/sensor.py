@@ -23,11 +23,19 @@ import numpy as np
 
 @dataclass(frozen=True)
 class SensorParams:
-    noise_m: float = 0.0
-    dropout: float = 0.0
-    point_dropout: float = 0.0
-    latency_s: float = 0.0
-    seed: int = 0
+    """The sensor model's parameters; each is also a perception service option of the same name and
+    help (``--noise-m``, ``KAGAMI_PERCEPTION_NOISE_M``): the service config nests this one."""
+
+    noise_m: float = field(default=0.0, metadata={
+        "help": "sensor model: Gaussian keypoint noise, standard deviation in metres"})
+    dropout: float = field(default=0.0, metadata={
+        "help": "sensor model: probability that a body frame is lost"})
+    point_dropout: float = field(default=0.0, metadata={
+        "help": "sensor model: probability that one keypoint is missing (confidence 0)"})
+    latency_s: float = field(default=0.0, metadata={
+        "help": "sensor model: body frames show the person this many seconds ago"})
+    seed: int = field(default=0, metadata={
+        "help": "sensor model random seed"})
 
     def __post_init__(self) -> None:
         for name in ("noise_m", "latency_s"):

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Literal
 
 from kagami.protocol import BodyKeypoints, HeadPose, SourceControl
-from kagami.runtime.config import opt
+from kagami.runtime.config import nest, opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import EXIT_USAGE, run_service
 
@@ -51,15 +51,10 @@ class PerceptionConfig:
     autostart: bool = opt(True, "publish the body stream from the start (false: wait for a start request)")
     clip_dir: str = opt("", "directory of BVH clips the console may request (default: the --body clip's "
                             "directory, else ../shared/data/mocap of a development checkout)")
-    noise_m: float = opt(0.0, "sensor model: Gaussian keypoint noise, standard deviation in metres")
-    dropout: float = opt(0.0, "sensor model: probability that a body frame is lost")
-    point_dropout: float = opt(0.0, "sensor model: probability that one keypoint is missing (confidence 0)")
-    latency_s: float = opt(0.0, "sensor model: body frames show the person this many seconds ago")
-    seed: int = opt(0, "sensor model random seed")
-    focal_px: float | None = opt(None, "face tracker focal length in pixels (default: the frame width)")
-    pan_sign: float = opt(1.0, "+1: face moving to the image right is pan > 0 (camera facing the operator); "
-                               "-1 for a mirrored camera")
-    tilt_sign: float = opt(1.0, "+1: face moving up in the image is tilt > 0")
+    sensor: SensorParams = nest(SensorParams)
+    """The sensor model's parameters, options of the same names (``--noise-m``, ``--seed``, ...)."""
+    angles: AngleConfig = nest(AngleConfig)
+    """Box displacement to angles, options of the same names (``--focal-px``, ``--pan-sign``, ...)."""
     face_smoothing: float = opt(0.6, "face box smoothing: weight of each new detection (1 = none)")
     face_hold_frames: int = opt(2, "frames without a face bridged before the face is reported lost")
     face_lose_frames: int = opt(20, "frames without a face before the tracked person is forgotten")
@@ -87,15 +82,14 @@ class Perception:
         self.clip_dir = _clip_dir(cfg)
         body_spec = parse_source(cfg.body, "body")
         head_spec = parse_source(cfg.head, "head")
-        sensor = SensorParams(cfg.noise_m, cfg.dropout, cfg.point_dropout, cfg.latency_s, cfg.seed)
         if body_spec.kind == "bvh":
             source = bvh_body(body_spec.arg, fps=cfg.fps, loop=cfg.loop, anchor=cfg.anchor)
         elif body_spec.kind == "synthetic":
             source = synthetic_body(cfg.gesture)
         else:
             source = None
-        self.player = BodyPlayer(source, sensor, running=cfg.autostart)
-        self.head = make_head_source(head_spec, angles=AngleConfig(cfg.focal_px, cfg.pan_sign, cfg.tilt_sign),
+        self.player = BodyPlayer(source, cfg.sensor, running=cfg.autostart)
+        self.head = make_head_source(head_spec, angles=cfg.angles,
                                      tracker_config=self._tracker_config(head_spec.kind), loop=cfg.loop)
         self._head_t0: float | None = None
         self._head_done = False
