@@ -15,7 +15,7 @@ import viser
 from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
                              RetargetStatus, ServiceHealth, ServoCommand, ServoStatus, SourceControl, SpeechCommand,
                              TaskFrame, Utterance)
-from kagami.runtime.config import opt
+from kagami.runtime.config import opt, profile_opt
 from kagami.runtime.node import Node, Publisher
 from kagami.runtime.service import run_service
 
@@ -34,7 +34,7 @@ from .views import SceneTracker
 class ConsoleConfig:
     host: str = opt("127.0.0.1", "address the web server binds (0.0.0.0 exposes it: viser has no authentication)")
     port: int = opt(8080, "web server port (viser takes the next free one if taken; the URL is logged)")
-    profile: str = opt("talos", "robot profile (name or .toml path) whose model is drawn; 'none' draws no robot")
+    profile: str = profile_opt("robot profile (name or .toml path) whose model is drawn; 'none' draws no robot")
     render_hz: float = opt(30.0, "3-D scene update rate")
     panel_hz: float = opt(4.0, "text panels and plots update rate")
     collision_warn_m: float = opt(0.05, "highlight the nearest self-collision pair below this distance (m)")

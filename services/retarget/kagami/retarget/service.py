@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from kagami.protocol import JointReference, RetargetStatus, TaskFrame
-from kagami.runtime.config import opt
+from kagami.runtime.config import opt, profile_opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
@@ -28,8 +28,7 @@ from .retargeter import Reference, Retargeter
 
 @dataclass(frozen=True)
 class RetargetConfig:
-    profile: str = opt("", "robot profile: a shipped name (talos, g1, icub, romeo) or a profile .toml path "
-                           "(default: the --robot namespace)")
+    profile: str = profile_opt("robot profile: a shipped name (talos, g1, icub, romeo) or a profile .toml path")
     human_arm_length: float = opt(0.0, "operator shoulder-to-wrist length in m for the arm scaling (0: profile default)")
     min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
     status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
@@ -45,7 +44,7 @@ class RetargetService:
 
     def __init__(self, node: Node, cfg: RetargetConfig) -> None:
         self.node = node
-        profile = load_profile(cfg.profile or node.robot)
+        profile = load_profile(cfg.profile)
         if cfg.stale_ms > 0:
             profile = replace(profile, gains=replace(profile.gains, stale_s=cfg.stale_ms / 1e3))
         robot = build_model(profile)

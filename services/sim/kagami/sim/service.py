@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, JointCommand, JointState,
                              ObjectPose, Trace)
-from kagami.runtime.config import opt
+from kagami.runtime.config import opt, profile_opt
 from kagami.runtime.node import Node
 from kagami.runtime.service import run_service
 
@@ -40,7 +40,7 @@ INBOX = 1000
 
 @dataclass(frozen=True)
 class SimConfig:
-    profile: str = opt("talos", "robot profile: a name (talos, g1) or a path to a profile .toml")
+    profile: str = profile_opt("robot profile: a name (talos, g1) or a path to a profile .toml")
     physics_hz: float = opt(1000.0, "physics rate (1 / MuJoCo timestep), Hz")
     speed: float = opt(1.0, "simulated seconds per wall second; 0 = free-running (as fast as possible)")
     state_hz: float = opt(200.0, "JointState publication rate (wall clock), Hz; also the command/step tick")
