@@ -28,6 +28,7 @@ from kagami.runtime.node import Node
 from kagami.runtime.service import EXIT_USAGE, run_service
 
 from . import bvh
+from .face import TrackerConfig
 from .headpose import AngleConfig
 from .headsource import make_head_source
 from .sensor import SensorParams
@@ -55,9 +56,11 @@ class PerceptionConfig:
     """The sensor model's parameters, options of the same names (``--noise-m``, ``--seed``, ...)."""
     angles: AngleConfig = nest(AngleConfig)
     """Box displacement to angles, options of the same names (``--focal-px``, ``--pan-sign``, ...)."""
-    face_smoothing: float = opt(0.6, "face box smoothing: weight of each new detection (1 = none)")
-    face_hold_frames: int = opt(2, "frames without a face bridged before the face is reported lost")
-    face_lose_frames: int = opt(20, "frames without a face before the tracked person is forgotten")
+    face_smoothing: float = opt(TrackerConfig.smoothing, "face box smoothing: weight of each new detection (1 = none)")
+    face_hold_frames: int = opt(TrackerConfig.hold_frames, "frames without a face bridged before the face is reported "
+                                                           "lost")
+    face_lose_frames: int = opt(TrackerConfig.lose_frames, "frames without a face before the tracked person is "
+                                                           "forgotten")
     control_max_age_s: float = opt(5.0, "ignore SourceControl requests older than this (wall clock; 0: never)")
 
 
@@ -111,11 +114,9 @@ class Perception:
                       f"{self.head.name if self.head else 'none'} at {cfg.head_rate_hz:g} Hz; "
                       f"clips from {self.clip_dir or '(none)'}")
 
-    def _tracker_config(self, kind: str):  # noqa: ANN202
+    def _tracker_config(self, kind: str) -> TrackerConfig | None:
         if kind not in ("video", "camera"):
             return None
-        from .face import TrackerConfig
-
         return TrackerConfig(smoothing=self.cfg.face_smoothing, hold_frames=self.cfg.face_hold_frames,
                              lose_frames=self.cfg.face_lose_frames)
 

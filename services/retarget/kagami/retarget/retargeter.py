@@ -43,6 +43,10 @@ class Reference:
     result: StepResult | None = None
 
 
+MIN_CONFIDENCE = 0.3
+"""Descriptors below this keypoint confidence are left out of the task (default of the service's
+``--min-confidence``)."""
+
 COUNTERS = ("frames", "steps", "held_stale", "held_wrong_frame", "held_body_invalid", "dropped_out_of_order",
             "descriptors_missing", "nudges_unknown", "selection_unknown")
 
@@ -51,7 +55,7 @@ class Retargeter:
     """Scaling, CCLIK and head retargeting for one robot (not thread-safe)."""
 
     def __init__(self, robot: RobotModel, *, human_lengths: Mapping[str, float] | None = None,
-                 min_confidence: float = 0.3, backend: str = "auto") -> None:
+                 min_confidence: float = MIN_CONFIDENCE, backend: str = "auto") -> None:
         """``backend``: the CCLIK step's, ``auto`` | ``native`` | ``python`` (:func:`~.native.make_solver`)."""
         self.robot = robot
         self.profile = robot.profile

@@ -23,14 +23,14 @@ from kagami.runtime.service import run_service
 from .model import build_model
 from .native import Backend
 from .profile import load_profile
-from .retargeter import Reference, Retargeter
+from .retargeter import MIN_CONFIDENCE, Reference, Retargeter
 
 
 @dataclass(frozen=True)
 class RetargetConfig:
     profile: str = profile_opt("robot profile: a shipped name (talos, g1, icub, romeo) or a profile .toml path")
     human_arm_length: float = opt(0.0, "operator shoulder-to-wrist length in m for the arm scaling (0: profile default)")
-    min_confidence: float = opt(0.3, "descriptors below this keypoint confidence are left out of the task")
+    min_confidence: float = opt(MIN_CONFIDENCE, "descriptors below this keypoint confidence are left out of the task")
     status_hz: float = opt(0.0, "RetargetStatus rate in Hz (0: the profile's gains.status_hz)")
     stale_ms: float = opt(0.0, "hold task frames older than this, ms (0: the profile's gains.stale_s)")
     ik_backend: Backend = opt(
