@@ -11,7 +11,7 @@
 # Host-side settings (environment or an .env file beside this one), see deploy/README.md:
 #   KAGAMI_BASE_IMAGE         base image of the build              [python:3.11-slim-bookworm]
 #   KAGAMI_IMAGE              name of the built image              [kagami:latest]
-#   KAGAMI_ROBOT              robot namespace of every key         [talos]
+#   KAGAMI_ROBOT              robot namespace of every key, and the default robot profile [talos]
 #   KAGAMI_LOG_LEVEL          debug | info | warning | error       [info]
 #   KAGAMI_LOG_FORMAT         text | json                          [text]
 #   KAGAMI_BIND               host address of the published ports  [127.0.0.1: this machine only]
