@@ -11,7 +11,8 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 _PUBLIC: dict[str, str] = {
-    "CommonConfig": "config", "ZenohConfig": "config", "opt": "config",
+    "CommonConfig": "config", "ZenohConfig": "config", "nest": "config", "opt": "config",
+    "profile_opt": "config",
     "Node": "node", "Publisher": "node",
     "EXIT_ERROR": "service", "EXIT_OK": "service", "EXIT_USAGE": "service", "run_service": "service",
     "install_signal_handlers": "shutdown",
@@ -29,7 +30,7 @@ def __getattr__(name: str) -> Any:
 
 
 if TYPE_CHECKING:
-    from .config import CommonConfig, ZenohConfig, opt
+    from .config import CommonConfig, ZenohConfig, nest, opt, profile_opt
     from .node import Node, Publisher
     from .service import EXIT_ERROR, EXIT_OK, EXIT_USAGE, run_service
     from .shutdown import install_signal_handlers
