@@ -11,7 +11,7 @@
 # Host-side settings (environment or an .env file beside this one), see deploy/README.md:
 #   KAGAMI_BASE_IMAGE         base image of the build              [python:3.11-slim-bookworm]
 #   KAGAMI_IMAGE              name of the built image              [kagami:latest]
-#   KAGAMI_ROBOT              robot namespace of every key         [talos]
+#   KAGAMI_ROBOT              robot namespace of every key, and the default robot profile [talos]
 #   KAGAMI_LOG_LEVEL          debug | info | warning | error       [info]
 #   KAGAMI_LOG_FORMAT         text | json                          [text]
 #   KAGAMI_BIND               host address of the published ports  [127.0.0.1: this machine only]
@@ -27,8 +27,7 @@ x-kagami: &kagami
     dockerfile: deploy/Dockerfile
     args:
       BASE_IMAGE: ${KAGAMI_BASE_IMAGE:-python:3.11-slim-bookworm}
-  # A crashed service is restarted; one that keeps failing (or is not implemented yet, exit code 3)
-  # is given up after 5 tries.
+  # A crashed service is restarted; one that keeps failing is given up after 5 tries.
   restart: on-failure:5
   stop_grace_period: 10s
   depends_on:

@@ -22,9 +22,8 @@ import pinocchio as pin
 from kagami.perception import bvh
 from kagami.protocol import (HeadPose, JointReference, JointState, ServiceHealth, ServoStatus, SourceControl,
                              SpeechCommand, Utterance)
-from kagami.retarget.model import RobotModel
-from kagami.retarget.profile import build_model, load_profile
-from kagami.runtime.harness import Collector, TestBus
+from kagami.robot import RobotModel, build_model, load_profile
+from support.harness import Collector, TestBus
 
 CLIP = ("mocap", "cmu", "141_16_wave_hello.bvh")
 CLIP_FPS = 60.0

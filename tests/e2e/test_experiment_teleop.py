@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 from kagami.protocol import HandCommandSpec, NudgeSpec
-from kagami.runtime.dockerstack import Stack, base_image, compose_command, require_engine
-from kagami.runtime.harness import REPO_ROOT, TestBus, shared_data
+from support.dockerstack import Stack, base_image, compose_command, require_engine
+from support.harness import REPO_ROOT, TestBus, shared_data
 
 from .teleop import (CLIP, FACE, FROZEN_NAME, HANDS, VIDEO_NAME, Kinematics, Teleop, head_following,  # noqa: TID252
                      joint, perception_args, write_face_video, write_frozen_clip)
@@ -252,7 +252,7 @@ BIN_STILL_M = 0.02
 
 
 def _grasp_profile(tmp: Path) -> Path:
-    text = (REPO_ROOT / "services/retarget/kagami/retarget/profiles/talos.toml").read_text()
+    text = (REPO_ROOT / "robot/kagami/robot/profiles/talos.toml").read_text()
     assert GRASP_PROFILE_EDIT[0] in text
     out = tmp / "talos_grasp.toml"
     out.write_text(text.replace(GRASP_PROFILE_EDIT[0], GRASP_PROFILE_EDIT[1]))
@@ -260,12 +260,12 @@ def _grasp_profile(tmp: Path) -> Path:
 
 
 class Pincher:
-    """The pinch point (kagami.sim.grasp) of the measured joint state, on the sim's own MuJoCo model."""
+    """The pinch point (support.grasp) of the measured joint state, on the sim's own MuJoCo model."""
 
     def __init__(self) -> None:
         import mujoco
 
-        from kagami.retarget.profile import load_profile
+        from kagami.robot import load_profile
         from kagami.sim.model import build_model as build_sim
 
         self.mujoco = mujoco
@@ -273,7 +273,7 @@ class Pincher:
         self.data = mujoco.MjData(self.sim.model)
 
     def at(self, msg) -> np.ndarray:
-        from kagami.sim.grasp import TALOS_RIGHT, pinch_point
+        from support.grasp import TALOS_RIGHT, pinch_point
 
         for name, q in zip(msg.names, msg.q):
             if name in self.sim.joints:

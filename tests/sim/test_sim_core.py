@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kagami.protocol import ContactReport, ExternalWrench, HandCommand, Header, JointCommand, JointState
-from kagami.retarget.profile import load_profile
+from kagami.robot import load_profile
 from kagami.sim.command import CommandError, CommandState, closure_of, hand_targets, validate_command
 from kagami.sim.contacts import object_poses, robot_contacts
 from kagami.sim.core import SimCore, SimSettings

@@ -22,12 +22,13 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from kagami.robot import Gains
+from kagami.robot.model import RobotModel
+
 from . import cclik
 from . import weights as wt
 from .cclik import CCLIK, StepResult, Target
 from .collision import NearPairs
-from .model import RobotModel
-from .profile import Gains
 
 Backend = Literal["auto", "native", "python"]
 BACKENDS: tuple[str, ...] = get_args(Backend)

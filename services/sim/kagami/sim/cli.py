@@ -22,7 +22,7 @@ import numpy as np
 
 
 def _profile(name: str):  # noqa: ANN202 - RobotProfile
-    from kagami.retarget.profile import ProfileError, load_profile
+    from kagami.robot import ProfileError, load_profile
 
     try:
         return load_profile(name)
@@ -64,7 +64,7 @@ def info_main(argv: Sequence[str]) -> int:
 
 
 def push_main(argv: Sequence[str]) -> int:
-    from kagami.runtime.tool import tool_node, tool_parser
+    from kagami.runtime import tool_node, tool_parser
     from kagami.protocol import DecodeError, ExternalWrench, decode, encode
 
     parser = tool_parser("sim push", "Push a robot body of a running sim (publishes an ExternalWrench on sim/wrench).")

@@ -21,9 +21,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState
-from kagami.runtime.config import opt
-from kagami.runtime.node import Node
-from kagami.runtime.service import run_service
+from kagami.runtime import Node, opt, profile_opt, run_service
 
 from .core import Input, SimCore, SimSettings, Snapshot
 from .model import build_model
@@ -34,7 +32,7 @@ INBOX = 1000
 
 @dataclass(frozen=True)
 class SimConfig:
-    profile: str = opt("talos", "robot profile: a name (talos, g1) or a path to a profile .toml")
+    profile: str = profile_opt("robot profile: a name (talos, g1) or a path to a profile .toml")
     physics_hz: float = opt(1000.0, "physics rate (1 / MuJoCo timestep), Hz")
     speed: float = opt(1.0, "simulated seconds per wall second; 0 = free-running (as fast as possible)")
     state_hz: float = opt(200.0, "JointState publication rate (wall clock), Hz; also the command/step tick")
@@ -68,7 +66,7 @@ class SimService:
 
     def __init__(self, node: Node, cfg: SimConfig) -> None:
         core_settings = settings(cfg)
-        from kagami.retarget.profile import ProfileError, load_profile
+        from kagami.robot import ProfileError, load_profile
 
         try:
             profile = load_profile(cfg.profile)

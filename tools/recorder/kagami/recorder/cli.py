@@ -16,8 +16,7 @@ import zenoh
 
 from kagami.protocol import TOPICS, DecodeError, decode, topic_for_key
 
-from kagami.runtime.tool import tool_node, tool_parser
-from kagami.runtime.shutdown import install_signal_handlers
+from kagami.runtime import install_signal_handlers, tool_node, tool_parser
 from .rrd import read_raw
 from .scene import REPLAYABLE, logs_for, raw_entity
 
@@ -92,12 +91,11 @@ def record_main(argv: Sequence[str]) -> int:
     node = tool_node(args, "recorder", announce=True)
     poser = None
     if not args.no_robot:
-        from kagami.retarget.model import build_model
-        from kagami.retarget.profile import ProfileError, load_profile
+        from kagami.robot import ProfileError, build_model, load_profile
 
-        from .robot import RobotPoser
+        from .robot import RecordedRobot
         try:
-            poser = RobotPoser(build_model(load_profile(args.profile or node.robot)))
+            poser = RecordedRobot(build_model(load_profile(args.profile or node.robot)))
         except (ProfileError, OSError) as exc:
             print(f"kagami record: robot model not logged ({exc}); use --no-robot to silence", file=sys.stderr)
     rec = rr.RecordingStream("kagami", recording_id=f"kagami-{node.robot}-{time.time_ns()}")

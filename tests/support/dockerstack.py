@@ -17,9 +17,10 @@ import uuid
 from collections.abc import Sequence
 from pathlib import Path
 
-from .config import ZenohConfig
+from kagami.runtime import ZenohConfig
+from kagami.runtime.session import open_session
+
 from .harness import free_port
-from .session import open_session
 
 LOCAL_BASE = "kagami-base:bookworm"
 TEST_IMAGE = "kagami:test"

@@ -24,14 +24,13 @@ from typing import Generic, TypeVar
 
 from kagami.protocol import Message
 
-from .config import CommonConfig, ZenohConfig
-from .node import Node, Publisher
+from kagami.runtime import CommonConfig, Node, Publisher, ZenohConfig
 
 M = TypeVar("M", bound=Message)
 
 
-REPO_ROOT = Path(__file__).resolve().parents[3]
-"""The source checkout (the harness is used from a development install)."""
+REPO_ROOT = Path(__file__).resolve().parents[2]
+"""The source checkout."""
 
 
 def shared_data(*parts: str) -> Path:
