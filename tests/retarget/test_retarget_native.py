@@ -62,9 +62,12 @@ def same_step(ra, rb) -> bool:
     witness = np.concatenate([ra.near.p_a[ia] - rb.near.p_a[ib], ra.near.p_b[ia] - rb.near.p_b[ib]])
     if len(witness) and np.abs(witness).max() > 1e-9:
         return False
-    assert np.allclose(ra.q, rb.q, rtol=0, atol=1e-9)
-    assert np.allclose(ra.qd, rb.qd, rtol=0, atol=1e-6)
-    assert np.allclose(ra.qdd, rb.qdd, rtol=0, atol=1e-3)
+    # The guard corrects q from distances that coal computes only to GJK_TOL: where it acted, q agrees
+    # to that (seen: 5e-8 rad on an AMD EPYC, whose OpenBLAS kernels round otherwise than Intel's).
+    q_tol = GJK_TOL if ra.guard_acted else 1e-9
+    assert np.allclose(ra.q, rb.q, rtol=0, atol=q_tol)
+    assert np.allclose(ra.qd, rb.qd, rtol=0, atol=max(1e-6, q_tol / DT))
+    assert np.allclose(ra.qdd, rb.qdd, rtol=0, atol=max(1e-3, q_tol / DT**2))
     assert np.allclose(ra.weights, rb.weights, rtol=1e-9, atol=1e-9)
     assert (ra.clamped, ra.velocity_scaled, ra.guard_acted, ra.held) == \
         (rb.clamped, rb.velocity_scaled, rb.guard_acted, rb.held)
