@@ -33,6 +33,7 @@ from .dynamics import Dynamics
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
 from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
+from .staleness import InputAge
 from .timing import TickGrid
 from .transformer import Strategy, UnitParams, interval_mean_torque, transform
 
@@ -158,6 +159,9 @@ class ServoCore:
         """Posture held while the robot state is late (older than ``state_hold_s``)."""
         self._late_since_ns: int | None = None
         """When the current run of late states began (the resume blend pauses meanwhile)."""
+        self._state_age = InputAge()
+        self._ref_age = InputAge()
+        """Ages of the newest state and reference in the servo's running time (staleness)."""
         self.residual = 0.0
         self.residual_joint = ""
         self.tracking_error_max = 0.0
@@ -283,7 +287,8 @@ class ServoCore:
         if s is None:
             return None
         self.stats["ticks"] += 1
-        state_fresh = (now_ns - s.recv_ns) / 1e9 <= self.cfg.state_timeout_s
+        # ages in the servo's own running time: a stall of the servo is not the robot's (staleness)
+        state_fresh = self._state_age.fresh(s.recv_ns, now_ns, self.cfg.state_timeout_s)
         fault = None
         try:
             t = self.dyn.terms(s.q, s.qd, coriolis_matrix=True)
@@ -296,7 +301,7 @@ class ServoCore:
             fault, t = f"non-finite dynamics: holding ({exc})", None
         ref = self.fifo.pop()
         last = self.fifo.last_arrival_ns()
-        ref_fresh = ref is not None and last is not None and (now_ns - last) / 1e9 <= self.cfg.ref_timeout_s
+        ref_fresh = self._ref_age.fresh(last, now_ns, self.cfg.ref_timeout_s) and ref is not None
         inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
                                   contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
         before = self.mode
