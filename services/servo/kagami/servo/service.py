@@ -19,6 +19,7 @@ from typing import Literal
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
+from kagami.runtime.priority import favour_process
 from kagami.runtime.service import run_service
 
 from .core import CoreConfig, ServoCore
@@ -190,7 +191,9 @@ class ServoService:
 
 
 def setup(node: Node, cfg: ServoConfig) -> ServoService:
-    return ServoService(node, cfg)
+    service = ServoService(node, cfg)
+    node.log.info(favour_process())  # the 200 Hz loop first on a busy machine, where permitted
+    return service
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,6 +24,7 @@ from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand
                              ObjectPose, Trace)
 from kagami.runtime.config import opt
 from kagami.runtime.node import Node
+from kagami.runtime.priority import favour_process
 from kagami.runtime.service import run_service
 
 from .command import CommandError, CommandState, closure_of, hand_targets, validate_command
@@ -241,7 +242,9 @@ class SimService:
 
 
 def setup(node: Node, cfg: SimConfig) -> SimService:
-    return SimService(node, cfg)
+    service = SimService(node, cfg)
+    node.log.info(favour_process())  # the 200 Hz loop first on a busy machine, where permitted
+    return service
 
 
 def main(argv: list[str] | None = None) -> int:
