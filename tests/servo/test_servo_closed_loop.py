@@ -14,6 +14,7 @@ import numpy as np
 
 from kagami.protocol import (ContactReport, ExternalWrench, JointCommand, JointReference, JointState, ServoCommand,
                              ServoStatus)
+from kagami.servo.staleness import STALE_WALL_MARGIN_S
 
 from .conftest import Sine, hand_position, state_q  # noqa: TID252
 
@@ -177,7 +178,9 @@ def test_killed_reference_source_halts(bus, start_service, talos):
         last = max(m.header.stamp_ns for m in refs.messages if m.header.stamp_ns <= halted.header.stamp_ns)
         delay = (halted.header.stamp_ns - last) / 1e9
         print(f"\nHALT after_last_reference_ms={delay * 1000:.0f} after_kill_ms={(halted.header.stamp_ns - t_kill) / 1e6:.0f}")
-        assert delay < 0.1 + 0.05  # the 100 ms timeout (from the last reference the servo got) plus a few ticks
+        # the 100 ms timeout (from the last reference the servo got) plus a few ticks while the servo ticks
+        # (test_servo_tick); a loaded machine may stall the servo itself: then the wall margin bounds it
+        assert delay < 0.1 + STALE_WALL_MARGIN_S + 0.05
     finally:
         if proc.poll() is None:
             proc.kill()
