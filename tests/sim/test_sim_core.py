@@ -131,6 +131,22 @@ def test_pacer_follows_wall_time_times_speed():
         Pacer(dt=0.001, speed=-1.0)
 
 
+def test_pacer_catches_up_over_several_ticks_when_capped():
+    """Behind (a descheduled process), at most max_steps per tick: the state goes out every tick."""
+    p = Pacer(dt=0.001, speed=1.0, max_steps=20)
+    sim = 0.0
+    assert p.steps_due(100.0, sim) == 0
+    due = []
+    for wall in (100.1, 100.105, 100.110, 100.115, 100.120, 100.125, 100.130):  # 100 ms behind, then ticking
+        n = p.steps_due(wall, sim)
+        due.append(n)
+        sim += n * 0.001
+    assert due == [20, 20, 20, 20, 20, 20, 10] and sim == pytest.approx(0.130) and p.lag_drops == 0
+    assert p.steps_due(101.0, sim) == 20 and p.lag_drops == 1  # far behind: the lag is still dropped
+    with pytest.raises(ValueError):
+        Pacer(dt=0.001, speed=1.0, max_steps=0)
+
+
 def test_real_time_factor():
     r = RealTimeFactor(window_s=1.0)
     assert r.value() == 0.0

@@ -2,7 +2,10 @@
 
 Paced mode (``speed > 0``): simulated time follows ``speed`` x wall time since the start; a tick
 runs the steps that bring it level, at most ``max_lag_s`` (0.25 s) of simulated time (beyond that the lag
-is dropped and counted: the simulation slows down instead of bursting). Free-running
+is dropped and counted: the simulation slows down instead of bursting), and at most ``max_steps`` per
+tick when given: a sim that fell behind (its process descheduled on a busy machine) catches up over
+several ticks, publishing its state on every one, instead of stepping the whole lag in one tick
+that delays the next state by its compute (issue 14). Free-running
 (``speed == 0``): the caller steps in chunks until its time budget for the tick is spent.
 """
 
@@ -19,10 +22,14 @@ class Pacer:
     dt: float
     speed: float
     max_lag_s: float = 0.25
+    max_steps: int | None = None
+    """At most this many steps per tick (None: the whole lag at once)."""
 
     def __post_init__(self) -> None:
         if not self.dt > 0:
             raise ValueError("dt must be positive")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError("max_steps must be at least 1")
         if self.speed < 0:
             raise ValueError("speed must be >= 0 (0 = free-running)")
         self.wall0: float | None = None
@@ -46,7 +53,8 @@ class Pacer:
             self.lag_drops += 1
             self.wall0, self.sim0 = wall - self.max_lag_s / self.speed, sim_time
             behind = self.max_lag_s
-        return max(0, int(behind / self.dt + 0.5))
+        steps = max(0, int(behind / self.dt + 0.5))
+        return steps if self.max_steps is None else min(steps, self.max_steps)
 
     def wall_at(self, sim_time: float) -> float | None:
         """The wall time (same clock as ``steps_due``'s) at which the schedule reaches ``sim_time``:
