@@ -18,14 +18,16 @@ MS = 1_000_000
 
 def test_input_age_is_the_wall_age_at_the_servo_rate_and_credits_a_stall():
     age = InputAge()
-    assert age.update(None, 0) is None and not age.fresh(None, P, 0.5)
+    assert age.update(None, 0) is None and not age.fresh(None, 1, 0.5)
+    assert InputAge().update(0, 700 * MS) == 700 * MS  # the first tick: the wall age
     assert age.update(2, 3) == 1  # a new message: its age since arrival
     for k in range(1, 200):  # regular ticks, no newer message: exactly the wall age
         assert age.update(2, 3 + k * P) == 1 + k * P
     # the servo stalls 880 ms; the message it sees was the newest before the stall
-    assert age.update(2, 3 + 199 * P + 880 * MS) == 1 + 199 * P + OWN_STALL_CREDIT_S * 1e9
-    # a message that arrived during the stall, seen only now: at most one credit old
-    assert age.update(10 * MS, 2000 * MS) == OWN_STALL_CREDIT_S * 1e9
+    t = 3 + 199 * P + 880 * MS
+    assert age.update(2, t) == 1 + 199 * P + OWN_STALL_CREDIT_S * 1e9
+    # another stall of 1 s; a message that arrived 10 ms into it, seen only now: one credit old
+    assert age.update(t + 10 * MS, t + 1000 * MS) == OWN_STALL_CREDIT_S * 1e9
     with pytest.raises(ValueError):
         InputAge(credit_s=0.0)
 

@@ -48,9 +48,12 @@ class InputAge:
         prev, self._last_tick_ns = self._last_tick_ns, now_ns
         if arrival_ns is None:
             return None
-        if arrival_ns != self._arrival_ns or prev is None:  # a newer message: its age since arrival
+        if prev is None:  # the first tick: the wall age (no interval between two ticks yet)
             self._arrival_ns = arrival_ns
-            self._age_ns = min(max(0, now_ns - arrival_ns), self._credit_ns)
+            self._age_ns = max(0, now_ns - arrival_ns)
+        elif arrival_ns != self._arrival_ns:  # a newer message: its age since arrival, credited since the last tick
+            self._arrival_ns = arrival_ns
+            self._age_ns = max(0, prev - arrival_ns) + min(max(0, now_ns - max(arrival_ns, prev)), self._credit_ns)
         else:
             self._age_ns += min(max(0, now_ns - prev), self._credit_ns)
         return self._age_ns
