@@ -7,6 +7,7 @@ at 200 Hz and ground-truth contacts at 20 Hz. See services/sim/README.md.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -37,8 +38,8 @@ FREE_RUN_BUDGET = 0.8
 """Free-running: fraction of each tick spent stepping (the rest publishes and sleeps)."""
 FREE_RUN_CHUNK = 10
 CATCH_UP = 4
-"""Paced: a tick steps at most this many ticks' worth of physics (behind, the sim catches up at 4x
-real time and still publishes every tick; see pacing)."""
+"""Paced: a tick steps at most this many ticks' worth of physics at ``--speed`` (behind, the sim
+catches up at 4x its speed and still publishes every tick; see pacing)."""
 INBOX = 1000
 
 
@@ -81,7 +82,8 @@ class SimService:
                                      passive=cfg.passive, self_collision=cfg.self_collision)
         self.sim = Simulator(self.sim_model)
         self.commands = CommandState(self.sim_model, cfg.command_timeout_s)
-        self.pacer = Pacer(self.sim.dt, cfg.speed, max_steps=CATCH_UP * max(1, round(cfg.physics_hz / cfg.state_hz)))
+        per_tick = max(1, math.ceil(cfg.speed * cfg.physics_hz / cfg.state_hz))  # steps of one tick at --speed
+        self.pacer = Pacer(self.sim.dt, cfg.speed, max_steps=CATCH_UP * per_tick)
         self.rtf = RealTimeFactor()
         self.contact_every = max(1, round(cfg.state_hz / cfg.contacts_hz))
         self.inbox: deque[object] = deque(maxlen=INBOX)
