@@ -17,6 +17,7 @@ from pathlib import Path
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
 from kagami.robot import default_params_path
 from kagami.runtime import Node, nest, opt, profile_opt, run_service
+from kagami.runtime.priority import favour_process
 
 from .core import CoreConfig, ServoCore
 from .robot import ServoRobot
@@ -150,7 +151,9 @@ class ServoService:
 
 
 def setup(node: Node, cfg: ServoConfig) -> ServoService:
-    return ServoService(node, cfg)
+    service = ServoService(node, cfg)
+    node.log.info(favour_process())  # the 200 Hz loop first on a busy machine, where permitted
+    return service
 
 
 def main(argv: list[str] | None = None) -> int:
