@@ -2,7 +2,8 @@
 
 Per tick (:meth:`SimCore.tick`, at ``state_hz`` on the monotonic clock): the hold-on-timeout
 watchdog (``command``), the units' targets, the physics steps due (``pacing``: paced to ``speed``
-x wall time, or free-running for a fixed share of the tick), then the outputs — the joint state
+x wall time, at most ``catch_up`` ticks' worth per tick, or free-running for a fixed share of the
+tick), then the outputs — the joint state
 (stamped with the time its simulated time was due on the wall clock), every
 ``state_hz / contacts_hz``-th tick the ground-truth contacts (``contacts``), the service status
 and, when a renderer wants it, a copy of the physics state. Between ticks :meth:`SimCore.handle`
@@ -15,6 +16,7 @@ No Zenoh, no runtime, no threads: the service (``service.py``) queues the bus's 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +37,9 @@ FREE_RUN_BUDGET = 0.8
 """Free-running: fraction of each tick spent stepping (the rest publishes and sleeps)."""
 FREE_RUN_CHUNK = 10
 """Free-running: physics steps between two looks at the clock."""
+CATCH_UP = 4
+"""Paced: a tick steps at most this many ticks' worth of physics at ``speed`` (behind, the sim
+catches up at 4x its speed and still publishes every tick; see pacing)."""
 
 Input = JointCommand | HandCommand | ExternalWrench
 """The messages :meth:`SimCore.handle` takes (``robot/command``, ``robot/hands``, ``sim/wrench``)."""
@@ -56,12 +61,13 @@ class SimSettings:
     """Copy the physics state every tick (for an offscreen renderer on another thread)."""
     free_run_budget: float = FREE_RUN_BUDGET
     free_run_chunk: int = FREE_RUN_CHUNK
+    catch_up: int = CATCH_UP
 
     def __post_init__(self) -> None:
         if not (self.state_hz > 0 and self.contacts_hz > 0):
             raise ValueError("rates must be positive")
-        if not (0 < self.free_run_budget <= 1 and self.free_run_chunk >= 1):
-            raise ValueError("the free-running budget must be in (0, 1] and the chunk at least one step")
+        if not (0 < self.free_run_budget <= 1 and self.free_run_chunk >= 1 and self.catch_up >= 1):
+            raise ValueError("the free-running budget must be in (0, 1], the chunk and the catch-up at least one")
 
     @property
     def contact_every(self) -> int:
@@ -155,7 +161,9 @@ class SimCore:
         self.model = sim
         self.sim = Simulator(sim)
         self.commands = CommandState(sim, s.command_timeout_s)
-        self.pacer = Pacer(self.sim.dt, s.speed)
+        # steps of one tick at ``speed`` (speed x physics rate / tick rate; rounding of 1 / dt ignored)
+        per_tick = max(1, math.ceil(s.speed / (s.state_hz * self.sim.dt) - 1e-9))
+        self.pacer = Pacer(self.sim.dt, s.speed, max_steps=s.catch_up * per_tick)
         self.rtf = RealTimeFactor()
         self.clock = clock
         self.names = list(sim.joints)

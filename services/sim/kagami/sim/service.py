@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState
 from kagami.runtime import Node, opt, profile_opt, run_service
+from kagami.runtime.priority import favour_process
 
 from .core import Input, SimCore, SimSettings, Snapshot
 from .model import build_model
@@ -161,7 +162,9 @@ class SimService:
 
 
 def setup(node: Node, cfg: SimConfig) -> SimService:
-    return SimService(node, cfg)
+    service = SimService(node, cfg)
+    node.log.info(favour_process())  # the 200 Hz loop first on a busy machine, where permitted
+    return service
 
 
 def main(argv: list[str] | None = None) -> int:
