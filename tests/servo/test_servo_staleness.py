@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from kagami.servo.core import CoreConfig, ServoCore
-from kagami.servo.robot import default_params_path
+from kagami.robot import default_params_path
 from kagami.servo.staleness import OWN_STALL_CREDIT_S, STALE_WALL_MARGIN_S, InputAge
 from kagami.servo.transformer import UnitParams
 
