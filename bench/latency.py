@@ -26,7 +26,7 @@ from kagami.protocol import (BodyKeypoints, HeadPose, JointCommand, JointReferen
                              TaskFrame)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
-from support.harness import CpuMeter, TestBus, running_stack  # noqa: E402
+from support.harness import TestBus, measure_window, running_stack  # noqa: E402
 
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ()), ("servo", ()), ("retarget", ()), ("sync", ()), ("perception", ("--body", "synthetic")),
@@ -73,14 +73,8 @@ def main() -> int:
     try:
         with running_stack(bus, STACK) as procs:
             time.sleep(3.0)  # links up, servo in tracking, FIFOs primed
-            meter = CpuMeter(procs)
             fifo0 = dict(servo_health[-1].counters) if servo_health else {}
-            t0 = time.monotonic()
-            measuring.set()
-            time.sleep(args.seconds)
-            measuring.clear()
-            elapsed = time.monotonic() - t0
-            cpu = meter.percent()
+            elapsed, cpu = measure_window(procs, args.seconds, measuring)
             fifo1 = dict(servo_health[-1].counters) if servo_health else {}
     finally:
         bus.close()

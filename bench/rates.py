@@ -35,7 +35,7 @@ import numpy as np
 
 from kagami.protocol import TOPICS
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
-from support.harness import CpuMeter, TestBus, running_stack  # noqa: E402
+from support.harness import TestBus, measure_window, running_stack  # noqa: E402
 
 STREAMS = ("human/keypoints", "human/head", "sync/frame", "retarget/reference", "robot/command", "robot/state")
 STACK: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -79,13 +79,7 @@ def main() -> int:
     try:
         with running_stack(bus, STACK) as procs:
             time.sleep(WARMUP_S)
-            meter = CpuMeter(procs)
-            t0 = time.monotonic()
-            measuring.set()
-            time.sleep(args.seconds)
-            measuring.clear()
-            elapsed = time.monotonic() - t0
-            cpu = meter.percent()
+            elapsed, cpu = measure_window(procs, args.seconds, measuring)
             exited = [p.service for p in procs if p.proc.poll() is not None]
     finally:
         bus.close()

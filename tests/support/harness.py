@@ -223,6 +223,18 @@ class CpuMeter:
         return {p.service: (cpu_seconds(p.proc.pid) - self.cpu0[p.service]) / elapsed * 100 for p in self.procs}
 
 
+def measure_window(procs: Sequence[ServiceProcess], seconds: float,
+                   measuring: threading.Event) -> tuple[float, dict[str, float]]:
+    """Set ``measuring`` for ``seconds`` (recorders keep what arrives meanwhile); the window's
+    length, s, and each process's CPU use over it, % of one core (benchmarks)."""
+    meter = CpuMeter(procs)
+    t0 = time.monotonic()
+    measuring.set()
+    time.sleep(seconds)
+    measuring.clear()
+    return time.monotonic() - t0, meter.percent()
+
+
 @contextmanager
 def running_stack(bus: TestBus, stack: Sequence[tuple[str, Sequence[str]]],
                   timeout: float = 90.0) -> Iterator[list[ServiceProcess]]:
