@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import pytest
@@ -91,6 +91,23 @@ def test_nested_core_settings_are_options_of_the_same_names(capsys: pytest.Captu
         c.parse(WithCore, ["--help"], env={})
     out = capsys.readouterr().out
     assert "a core setting [default: 2.0]" in out and "core options" not in out
+
+
+@dataclass(frozen=True)
+class CoreWithInternal:
+    rate: float = c.opt(2.0, "a core setting")
+    snapshots: bool = field(default=False, metadata={"internal": True})
+
+
+def test_internal_core_settings_are_not_options(capsys: pytest.CaptureFixture[str]) -> None:
+    """A core setting the service sets itself is no flag and no environment variable."""
+    assert c.env_names(CoreWithInternal, "KAGAMI") == ["KAGAMI_RATE"]
+    assert c.parse(CoreWithInternal, [], env={"KAGAMI_SNAPSHOTS": "true"}) == CoreWithInternal()
+    with pytest.raises(SystemExit):
+        c.parse(CoreWithInternal, ["--snapshots", "true"], env={})
+    with pytest.raises(SystemExit):
+        c.parse(CoreWithInternal, ["--help"], env={})
+    assert "--snapshots" not in capsys.readouterr().out
 
 
 @dataclass(frozen=True)

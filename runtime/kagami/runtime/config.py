@@ -3,7 +3,8 @@
 Every field of a config dataclass becomes a command-line flag ``--field-name`` and an environment
 variable ``<PREFIX>_FIELD_NAME``. Precedence: flag > environment > default. Field docs come from
 ``field(metadata={"help": ...})``. A field made with :func:`nest` holds a whole nested config
-whose fields are options of the same names (a core's settings inside its service's config).
+whose fields are options of the same names (a core's settings inside its service's config); a
+field whose metadata says ``internal`` is not an option (the service sets it itself).
 Supported field types: str, int, float, bool, Path, tuples of str/float/int (comma-separated),
 ``Literal[...]`` and ``X | None``.
 """
@@ -138,9 +139,12 @@ def _converter(tp: Any):  # noqa: ANN202 - returns a parser for one field type
 
 
 def _fields(cls: type) -> list[dataclasses.Field]:
+    """The fields of ``cls`` that are options (with their resolved types): ``internal`` ones are not."""
     hints = typing.get_type_hints(cls)
     out = []
     for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
         f.type = hints[f.name]
         out.append(f)
     return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -47,21 +47,23 @@ Input = JointCommand | HandCommand | ExternalWrench
 
 @dataclass(frozen=True)
 class SimSettings:
-    """What the core needs from the service's options (rates in Hz, times in seconds)."""
+    """The core's settings (rates in Hz, times in seconds). The first four are also options of the
+    sim service, same names and help (``--state-hz``, ``KAGAMI_SIM_STATE_HZ``): the service config
+    nests this one; the ``internal`` ones are not options."""
 
-    state_hz: float = 200.0
-    """Tick rate: commands are applied, the physics stepped and the JointState published once per tick."""
-    contacts_hz: float = 20.0
-    """ContactReport rate (every ``round(state_hz / contacts_hz)``-th tick)."""
-    command_timeout_s: float = 0.2
-    """A joint command older than this (wall clock) makes the robot hold."""
-    speed: float = 1.0
-    """Simulated seconds per wall second; 0 = free-running."""
-    snapshots: bool = False
+    speed: float = field(default=1.0, metadata={
+        "help": "simulated seconds per wall second; 0 = free-running (as fast as possible)"})
+    state_hz: float = field(default=200.0, metadata={
+        "help": "JointState publication rate (wall clock), Hz; also the command/step tick"})
+    contacts_hz: float = field(default=20.0, metadata={
+        "help": "ContactReport publication rate, Hz"})
+    command_timeout_s: float = field(default=0.2, metadata={
+        "help": "a joint command older than this (wall clock) makes the robot hold"})
+    snapshots: bool = field(default=False, metadata={"internal": True})
     """Copy the physics state every tick (for an offscreen renderer on another thread)."""
-    free_run_budget: float = FREE_RUN_BUDGET
-    free_run_chunk: int = FREE_RUN_CHUNK
-    catch_up: int = CATCH_UP
+    free_run_budget: float = field(default=FREE_RUN_BUDGET, metadata={"internal": True})
+    free_run_chunk: int = field(default=FREE_RUN_CHUNK, metadata={"internal": True})
+    catch_up: int = field(default=CATCH_UP, metadata={"internal": True})
 
     def __post_init__(self) -> None:
         if not (self.state_hz > 0 and self.contacts_hz > 0):

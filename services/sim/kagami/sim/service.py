@@ -12,7 +12,7 @@ import os
 import sys
 import threading
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .camera import VIEWS, Camera, write_png  # first: sets MUJOCO_GL=egl (if unset) before MuJoCo loads
@@ -21,7 +21,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState
-from kagami.runtime import Node, opt, profile_opt, run_service
+from kagami.runtime import Node, nest, opt, profile_opt, run_service
 from kagami.runtime.priority import favour_process
 
 from .core import Input, SimCore, SimSettings, Snapshot
@@ -35,10 +35,8 @@ INBOX = 1000
 class SimConfig:
     profile: str = profile_opt("robot profile: a name (talos, g1) or a path to a profile .toml")
     physics_hz: float = opt(1000.0, "physics rate (1 / MuJoCo timestep), Hz")
-    speed: float = opt(1.0, "simulated seconds per wall second; 0 = free-running (as fast as possible)")
-    state_hz: float = opt(200.0, "JointState publication rate (wall clock), Hz; also the command/step tick")
-    contacts_hz: float = opt(20.0, "ContactReport publication rate, Hz")
-    command_timeout_s: float = opt(0.2, "a joint command older than this (wall clock) makes the robot hold")
+    core: SimSettings = nest(SimSettings)
+    """The core's settings, options of the same names (``--speed``, ``--state-hz``, ...)."""
     scene: bool = opt(False, "add the table, graspable objects and bin of the paper's first experiment")
     self_collision: bool = opt(True, "simulate the profile's self-collision pairs")
     passive: bool = opt(True, "keep the URDF's joint damping and friction (the physical joint)")
@@ -54,9 +52,8 @@ def settings(cfg: SimConfig) -> SimSettings:
     """Service options -> core settings (validated)."""
     if not cfg.physics_hz > 0:
         raise ValueError("rates must be positive")
-    s = SimSettings(state_hz=cfg.state_hz, contacts_hz=cfg.contacts_hz, command_timeout_s=cfg.command_timeout_s,
-                    speed=cfg.speed, snapshots=cfg.camera_hz > 0)
-    if cfg.state_hz > cfg.physics_hz:
+    s = replace(cfg.core, snapshots=cfg.camera_hz > 0)
+    if s.state_hz > cfg.physics_hz:
         raise ValueError("--state-hz cannot exceed --physics-hz")
     return s
 
@@ -85,7 +82,7 @@ class SimService:
         node.subscribe("robot/hands", HandCommand, self._enqueue)
         node.subscribe("sim/wrench", ExternalWrench, self._enqueue)
         node.add_counters(self.counters)
-        node.rate_loop(cfg.state_hz, self.tick, name="sim")
+        node.rate_loop(cfg.core.state_hz, self.tick, name="sim")
         self.camera_frames = 0
         self._snapshot: Snapshot | None = None
         self._snap_lock = threading.Lock()
@@ -93,7 +90,7 @@ class SimService:
             self._setup_camera(cfg)
         node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.core.names),
                                             "self_pairs": len(self.sim_model.self_pairs),
-                                            "scene": cfg.scene, "speed": cfg.speed})
+                                            "scene": cfg.scene, "speed": cfg.core.speed})
 
     # -------------------------------------------------------------- camera (its own loop thread)
     def _setup_camera(self, cfg: SimConfig) -> None:
