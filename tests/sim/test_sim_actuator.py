@@ -86,13 +86,18 @@ def _step_analytic(t: np.ndarray, step: float, wn: float, zeta: float) -> np.nda
     return step * (1 + (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r1 - r2))
 
 
-def test_step_response_is_the_second_order_law(profile, sim):
-    i = sim.index(PAN)
-    a = profile.actuators[PAN]
+def _settled_with_inertia(sim, i: int):
+    """The settled sim and joint ``i``'s diagonal entry of the joint-space inertia there."""
     s = _settled(sim)
     M = np.zeros((sim.model.nv, sim.model.nv))
     mujoco.mj_fullM(sim.model, s.data, M)
-    inertia = M[sim.dof_adr[i], sim.dof_adr[i]]
+    return s, M[sim.dof_adr[i], sim.dof_adr[i]]
+
+
+def test_step_response_is_the_second_order_law(profile, sim):
+    i = sim.index(PAN)
+    a = profile.actuators[PAN]
+    s, inertia = _settled_with_inertia(sim, i)
     wn, zeta = closed_loop(a.kp_position, a.kv_velocity, inertia)
     q0 = s.state()[0]
     step = 0.02  # kp * step < torque limit: linear regime
@@ -132,10 +137,7 @@ def test_velocity_feedforward_removes_the_ramp_lag(profile, sim):
 def test_torque_limit_saturates_a_large_step(profile, sim):
     i = sim.index(PAN)
     a = profile.actuators[PAN]
-    s = _settled(sim)
-    M = np.zeros((sim.model.nv, sim.model.nv))
-    mujoco.mj_fullM(sim.model, s.data, M)
-    inertia = M[sim.dof_adr[i], sim.dof_adr[i]]
+    s, inertia = _settled_with_inertia(sim, i)
     target = sim.reference.copy()
     target[i] += 1.0  # kp * 1 rad = 60 N m >> 8 N m limit
     s.set_targets(target, np.zeros(len(sim.joints)))
