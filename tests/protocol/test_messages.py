@@ -1,4 +1,4 @@
-"""Round trip and malformed input for every message type."""
+"""Round trip and malformed input for every JSON message type."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from kagami import protocol as p
 from kagami.protocol.codec import MAX_PAYLOAD_BYTES
 from kagami.protocol.examples import example
 
-ALL = list(p.MESSAGE_TYPES)
+ALL = [t for t in p.MESSAGE_TYPES if not p.is_binary(t)]
+"""Every message of the JSON wire format (a message with a blob: tests/protocol/test_binary.py)."""
 
 
 def ids(t: type) -> str:

@@ -35,16 +35,16 @@ def test_schema_and_keys() -> None:
     assert "kagami/g1/robot/state" in keys.stdout
 
 
-def test_echo_prints_decoded_messages(bus: TestBus) -> None:
-    proc = subprocess.Popen([*KAGAMI, "echo", "human/head", "--count", "2", "--timeout", "60", *bus.client_args()],
+def _echo(bus: TestBus, key: str, feed_once, count: int = 2) -> tuple[list[dict], str]:
+    """Run ``kagami echo KEY --count N`` while ``feed_once()`` publishes every 0.1 s; its JSON lines
+    and its stderr."""
+    proc = subprocess.Popen([*KAGAMI, "echo", key, "--count", str(count), "--timeout", "60", *bus.client_args()],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    pub = bus.publisher("human/head", HeadPose)
     stop = threading.Event()
 
     def feed() -> None:
         while not stop.is_set():
-            bus.put_raw("human/head", b"garbage")
-            pub.put(HeadPose(header=pub.header(), pan=0.25, tilt=-0.1))
+            feed_once()
             time.sleep(0.1)
 
     threading.Thread(target=feed, daemon=True).start()
@@ -54,10 +54,41 @@ def test_echo_prints_decoded_messages(bus: TestBus) -> None:
         stop.set()
         proc.kill()
     assert proc.returncode == 0, err
-    lines = [json.loads(line) for line in out.splitlines()]
+    return [json.loads(line) for line in out.splitlines()], err
+
+
+def test_echo_prints_decoded_messages(bus: TestBus) -> None:
+    pub = bus.publisher("human/head", HeadPose)
+
+    def feed() -> None:
+        bus.put_raw("human/head", b"garbage")
+        pub.put(HeadPose(header=pub.header(), pan=0.25, tilt=-0.1))
+
+    lines, err = _echo(bus, "human/head", feed)
     assert len(lines) == 2
     assert lines[0]["type"] == "HeadPose" and lines[0]["message"]["pan"] == 0.25
     assert "invalid" in err
+
+
+def test_echo_summarizes_depth_images(bus: TestBus) -> None:
+    import numpy as np
+
+    from kagami.protocol import DepthImage, encode, encoding_string
+    pub = bus.publisher("sensor/depth", DepthImage)
+    depth = np.full((240, 320), 2500, np.uint16)
+    depth[:10] = 0
+
+    def feed() -> None:
+        frame = DepthImage.from_array(pub.header(), depth, fx=290.0, fy=290.0, cx=159.5, cy=119.5)
+        bus.put_raw("sensor/depth", encode(frame)[:-1], encoding=encoding_string(DepthImage))
+        pub.put(frame)
+
+    lines, err = _echo(bus, "sensor/depth", feed)
+    assert len(lines) == 2 and lines[0]["type"] == "DepthImage"
+    message = lines[0]["message"]
+    assert (message["width"], message["height"], message["encoding"]) == (320, 240, "16UC1")
+    assert message["data"] == {"bytes": 153600, "pixels": 76800, "no_return": 3200, "min_m": 2.5, "max_m": 2.5}
+    assert "truncated" in err
 
 
 def test_say_without_speech_service_fails_clearly(bus: TestBus) -> None:

@@ -93,3 +93,29 @@ def test_commands_are_never_dropped_streams_are(node: Node) -> None:
         want = zenoh.CongestionControl.BLOCK if blocks else zenoh.CongestionControl.DROP
         assert pub.congestion_control == want, suffix
         assert (pub.priority == zenoh.Priority.INTERACTIVE_HIGH) == blocks, suffix
+
+
+def test_depth_images_travel_binary_and_bad_frames_are_counted(bus: TestBus, node: Node) -> None:
+    """A DepthImage through two Nodes over real Zenoh on loopback: the publisher declares the binary
+    encoding and puts binary payloads; the subscriber decodes them; malformed frames are counted."""
+    import numpy as np
+
+    from kagami.protocol import DepthImage, encode, encoding_string
+
+    got = bus.collect("sensor/depth", DepthImage)
+    pub = node.publisher("sensor/depth", DepthImage)
+    assert pub.wait_matched(10)
+    assert str(pub._pub.encoding) == "application/x-kagami-binary;kagami.DepthImage/1"
+    depth = np.arange(320 * 240, dtype=np.uint16).reshape(240, 320)
+    intrinsics = {"fx": 290.0, "fy": 290.0, "cx": 159.5, "cy": 119.5}
+    good = encode(DepthImage.from_array(pub.header(), depth, **intrinsics))
+    enc = encoding_string(DepthImage)
+    bus.put_raw("sensor/depth", good[:-7], encoding=enc)                      # truncated
+    bus.put_raw("sensor/depth", good.replace(b'"width":320', b'"width":321'), encoding=enc)  # bytes vs dims
+    bus.put_raw("sensor/depth", b'{"header": {}}', encoding="application/json;kagami.DepthImage/1")  # as JSON
+    pub.put(DepthImage.from_array(pub.header(), depth, **intrinsics))
+    msg = got.wait_for(timeout=10)
+    np.testing.assert_array_equal(np.asarray(msg.to_array()), depth)
+    assert msg.header.source == "perception" and (msg.width, msg.height, msg.encoding) == (320, 240, "16UC1")
+    assert _wait(lambda: bus.node.metrics.get("decode_errors:sensor/depth") == 3)
+    assert len(got.messages) == 1

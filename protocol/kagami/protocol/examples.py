@@ -14,7 +14,13 @@ def example(message_type: type[m.Message]) -> m.Message:
     return _EXAMPLES[message_type]()
 
 
+_DEPTH_MM = [0, 2500, 2510, 2520, 2490, 2480, 1200, 1210, 0, 2470, 2460, 2450]
+"""A 4x3 frame, millimetres: two pixels without a return, a near blob in the middle row."""
+
 _EXAMPLES = {
+    m.DepthImage: lambda: m.DepthImage(
+        header=_H, width=4, height=3, encoding="16UC1", fx=3.6, fy=3.6, cx=1.5, cy=1.0,
+        data=b"".join(v.to_bytes(2, "little") for v in _DEPTH_MM)),
     m.BodyKeypoints: lambda: m.BodyKeypoints(
         header=_H, names=["head", "right_wrist"], points=[[0.0, 0.0, 1.7], [0.3, -0.2, 1.1]], confidence=[0.9, 0.8]),
     m.HeadPose: lambda: m.HeadPose(header=_H, pan=0.1, tilt=-0.05),

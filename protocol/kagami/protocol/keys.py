@@ -43,6 +43,9 @@ class Topic:
 
 
 TOPICS: tuple[Topic, ...] = (
+    Topic("sensor/depth", m.DepthImage, "a depth camera (simulated ToF, recording, live camera), any tool",
+          "perception (body detector), console", "~30 Hz",
+          "Depth frames with camera intrinsics, binary encoding (Sec. III)."),
     Topic("human/keypoints", m.BodyKeypoints, "perception, any external tool", "sync, console", "~14 Hz",
           "Human body keypoints (paper Sec. III)."),
     Topic("human/head", m.HeadPose, "perception", "sync, console", "~20 Hz",

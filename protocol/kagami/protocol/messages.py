@@ -7,7 +7,9 @@ neither be built nor received (decoding turns the failure into a typed
 :class:`kagami.protocol.codec.DecodeError`).
 
 Units: metres, radians, seconds, newtons, newton-metres. Vectors are plain lists so the wire
-format stays readable without Python (JSON).
+format stays readable without Python (JSON). A message that carries one large array (an image)
+names that ``bytes`` field in ``BLOB``; it travels in the binary encoding instead
+(:mod:`kagami.protocol.binary`), never as a JSON list.
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ from typing import Annotated, ClassVar, Literal, Union
 
 import msgspec
 from msgspec import Meta, Struct
+
+from . import pixels as px
+from .pixels import DepthEncoding
 
 # ---------------------------------------------------------------- common pieces
 
@@ -91,7 +96,92 @@ class Message(Struct, frozen=True, forbid_unknown_fields=True):
     """Base of every top-level message: a header and a schema version."""
 
     VERSION: ClassVar[int] = 1
+    BLOB: ClassVar[str | None] = None
+    """Name of the message's one ``bytes`` field holding a large array, or None (a JSON message).
+    A message with a blob travels in the binary encoding (``kagami.protocol.binary``), never as JSON."""
     header: Header
+
+    def blob_summary(self) -> dict[str, object]:
+        """A short description of the blob (printed by ``kagami echo`` instead of the bytes)."""
+        return {"bytes": len(getattr(self, self.BLOB))} if self.BLOB else {}
+
+
+# ---------------------------------------------------------------- sensors
+
+MAX_IMAGE_SIDE = 4096
+"""Largest width or height of an image, pixels."""
+
+
+class DepthImage(Message, frozen=True, forbid_unknown_fields=True):
+    """One frame of a depth (time-of-flight) camera, the input of the body tracker (paper Section III).
+
+    ``data`` holds ``height`` rows of ``width`` pixels, top row first, little-endian, no row padding;
+    ``encoding`` (:mod:`kagami.protocol.pixels`): ``16UC1`` uint16 millimetres, 0 = no return;
+    ``32FC1`` float32 metres, NaN (or 0.0) = no return, ±Inf and negative values rejected. The depth
+    of a pixel is its z in the camera's optical frame ``frame`` (x right, y down, z forward; pinhole
+    intrinsics in pixels): pixel (u, v) at depth z is the point ((u - cx) z / fx, (v - cy) z / fy, z).
+
+    ``data`` is the message's blob: it travels only in the binary encoding. :meth:`from_array` builds
+    a frame from any 2-D uint16 or float32 array (numpy included) and :meth:`to_array` gives the
+    pixels as a 2-D view, ``np.asarray(image.to_array())`` a (height, width) array without a copy.
+    """
+
+    BLOB: ClassVar[str | None] = "data"
+    width: Annotated[int, Meta(ge=1, le=MAX_IMAGE_SIDE, description="pixels per row")]
+    height: Annotated[int, Meta(ge=1, le=MAX_IMAGE_SIDE, description="rows")]
+    encoding: DepthEncoding
+    fx: Annotated[float, Meta(gt=0.0, description="focal length along x, pixels")]
+    fy: Annotated[float, Meta(gt=0.0, description="focal length along y, pixels")]
+    cx: Annotated[float, Meta(description="principal point x, pixels")]
+    cy: Annotated[float, Meta(description="principal point y, pixels")]
+    data: Annotated[bytes, Meta(description="the pixels (the blob, carried after the metadata)")]
+    frame: Name = "depth_camera"
+
+    def __post_init__(self) -> None:
+        _finite("intrinsics", [self.fx, self.fy, self.cx, self.cy])
+        if self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"focal lengths must be > 0, got fx={self.fx}, fy={self.fy}")
+        if not (1 <= self.width <= MAX_IMAGE_SIDE and 1 <= self.height <= MAX_IMAGE_SIDE):
+            raise ValueError(f"image of {self.width}x{self.height}: each side must be 1..{MAX_IMAGE_SIDE} pixels")
+        if self.encoding not in px.BYTES_PER_PIXEL:
+            raise ValueError(f"unknown pixel encoding {self.encoding!r}; known: {', '.join(px.BYTES_PER_PIXEL)}")
+        need = self.width * self.height * px.BYTES_PER_PIXEL[self.encoding]
+        if len(self.data) != need:
+            raise ValueError(f"data holds {len(self.data)} bytes; a {self.encoding} image of "
+                             f"{self.width}x{self.height} needs {need}")
+        if self.encoding == "32FC1":
+            problem = px.float32_depth_problem(self.data)
+            if problem:
+                raise ValueError(problem)
+
+    @classmethod
+    def from_array(cls, header: Header, array: object, *, fx: float, fy: float, cx: float, cy: float,
+                   frame: str = "depth_camera") -> DepthImage:
+        """A frame from a 2-D (height, width) array of uint16 millimetres or float32 metres: a numpy
+        array or anything with the buffer protocol (the encoding follows the element type)."""
+        px.require_little_endian_host()
+        view = memoryview(array)  # type: ignore[arg-type]
+        if view.ndim != 2:
+            raise ValueError(f"a depth image is a 2-D (height, width) array, got {view.ndim} dimension(s)")
+        encoding = px.ENCODING_OF_FORMAT.get(view.format.lstrip("<=@"))
+        if encoding is None:
+            raise ValueError(f"pixels of buffer format {view.format!r}: use uint16 millimetres (16UC1) "
+                             "or float32 metres (32FC1), native byte order")
+        height, width = view.shape
+        return cls(header=header, width=width, height=height, encoding=encoding,  # type: ignore[arg-type]
+                   fx=fx, fy=fy, cx=cx, cy=cy, data=view.tobytes(), frame=frame)
+
+    def to_array(self) -> memoryview:
+        """The pixels as a read-only 2-D (height, width) view of uint16 or float32 (no copy)."""
+        px.require_little_endian_host()
+        return memoryview(self.data).cast(px.FORMAT[self.encoding], shape=[self.height, self.width])
+
+    def blob_summary(self) -> dict[str, object]:
+        nearest_farthest = px.range_m(self.encoding, self.data)
+        return {"bytes": len(self.data), "pixels": self.width * self.height,
+                "no_return": px.no_return_count(self.encoding, self.data),
+                "min_m": None if nearest_farthest is None else round(nearest_farthest[0], 4),
+                "max_m": None if nearest_farthest is None else round(nearest_farthest[1], 4)}
 
 
 # ---------------------------------------------------------------- human streams
@@ -452,7 +542,7 @@ class ServiceHealth(Message, frozen=True, forbid_unknown_fields=True):
 
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (
-    BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
+    DepthImage, BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
     JointReference, JointCommand, JointState, ServoStatus, RetargetStatus, ExternalWrench,
     ContactReport, SourceControl, ServiceHealth,
 )
@@ -463,5 +553,5 @@ BY_NAME: dict[str, type[Message]] = {t.__name__: t for t in MESSAGE_TYPES}
 __all__ = [t.__name__ for t in MESSAGE_TYPES] + [
     "Header", "Trace", "Message", "MESSAGE_TYPES", "BY_NAME", "HUMAN_KEYPOINTS", "DescriptorTarget", "NudgeOffset",
     "LoopStats", "Contact", "ObjectPose", "CommandSpec", "HandCommandSpec", "NudgeSpec", "StopSpec",
-    "ResumeSpec", "EStopSpec", "ResetSpec", "RejectionSpec", "msgspec",
+    "ResumeSpec", "EStopSpec", "ResetSpec", "RejectionSpec", "DepthEncoding", "MAX_IMAGE_SIDE", "msgspec",
 ]

@@ -24,7 +24,8 @@ from kagami.runtime.tool import tool_node, tool_parser
 # ------------------------------------------------------------------ echo
 def echo_main(argv: Sequence[str]) -> int:
     parser = tool_parser("echo", "Print every message on KEY as one JSON object per line (stdout); invalid "
-                     "payloads are reported on stderr and counted.")
+                     "payloads are reported on stderr and counted. A message with a blob (a depth image "
+                     "on sensor/depth) prints its metadata and a summary of the blob, never the bytes.")
     parser.add_argument("key", help="key suffix (human/keypoints), full key (kagami/talos/robot/state) or wildcard")
     parser.add_argument("-n", "--count", type=int, default=0, help="exit after N messages (0: until Ctrl-C)")
     parser.add_argument("--timeout", type=float, default=0.0, help="exit after this many seconds (0: never)")

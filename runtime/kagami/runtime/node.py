@@ -1,7 +1,10 @@
 """A service's connection to the Kagami network: typed publishers and subscribers, liveliness,
 ServiceHealth at a fixed rate, rate loops, and clean shutdown. Holds no domain logic.
 
-Subscriber callbacks run on Zenoh's threads. A payload that fails to decode is counted
+Every message travels in the encoding its type calls for: JSON, or the binary encoding for a
+message that carries a blob (``DepthImage``); the protocol codec picks it by type for the
+publisher's declared encoding, for :meth:`Publisher.put` and for decoding on subscribe, so a
+service never chooses. Subscriber callbacks run on Zenoh's threads. A payload that fails to decode is counted
 (``decode_errors`` and ``decode_errors:<suffix>``) and logged at most once a second per key; an
 exception raised by a handler is counted (``handler_errors``) and logged; neither kills the service.
 """
