@@ -193,7 +193,7 @@ def test_float32_pixel_classes_match_numpy() -> None:
     nan, inf, negative = pixels._float32_flags(bits.astype("<u4").tobytes())
 
     def lanes(flags: int) -> np.ndarray:
-        return np.array([(flags >> (32 * i)) & 1 for i in range(len(bits))], bool)
+        return np.array([(flags >> (32 * i + 31)) & 1 for i in range(len(bits))], bool)
 
     np.testing.assert_array_equal(lanes(nan), np.isnan(values))
     np.testing.assert_array_equal(lanes(inf), np.isinf(values))

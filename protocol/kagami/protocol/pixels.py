@@ -31,39 +31,45 @@ def require_little_endian_host() -> None:
 
 
 @functools.lru_cache(maxsize=2)
-def _lanes(n: int) -> tuple[int, int, int, int, int]:
-    """Masks repeating one 32-bit word ``n`` times: 0xFF, 1, 0x7FFFFF, 0x7FFFFFFF and 0x100."""
+def _lanes(n: int) -> tuple[int, int, int, int]:
+    """Masks repeating one 32-bit word ``n`` times: 0x7FFFFFFF, 0x80000000, 0x007FFFFF, 0x00800000."""
     def rep(word: int) -> int:
         return int.from_bytes(word.to_bytes(4, "little") * n, "little")
 
-    return rep(0xFF), rep(1), rep(0x7FFFFF), rep(0x7FFFFFFF), rep(0x100)
+    return rep(0x7FFFFFFF), rep(0x80000000), rep(0x007FFFFF), rep(0x00800000)
 
 
 def _float32_flags(data: bytes) -> tuple[int, int, int]:
-    """Bit 0 of lane i (bit 32 i) of each result flags float32 number i of ``data`` as NaN, as ±Inf,
-    or as negative (sign set, not NaN, not -0.0).
+    """Bit 31 of lane i (bit 32 i + 31) of each result flags float32 number i of ``data`` as NaN,
+    as ±Inf, or as negative (sign set, not NaN, not -0.0).
 
-    The buffer is read as one big integer whose 32-bit lanes are the floats; every step is a bitwise
-    operation or an addition that cannot carry out of a lane, so all pixels are tested at C speed.
+    The buffer is read as one big integer whose 32-bit lanes are the floats' bits; with ``a`` a
+    lane's magnitude bits (sign cleared), NaN is ``a > 0x7F800000``, Inf or NaN ``a >= 0x7F800000``
+    and non-zero ``a >= 1``, each tested by an addition that sets bit 31 exactly then and never
+    carries out of the lane. So every pixel is tested at C speed, without numpy.
     """
-    n = len(data) // 4
-    exp8, one, mantissa, magnitude, bit8 = _lanes(n)
+    magnitude, sign, below_nan, below_inf = _lanes(len(data) // 4)
     x = int.from_bytes(data, "little")
-    special = (((x >> 23) & exp8) + one) & bit8        # bit 8: exponent all ones (Inf or NaN)
-    fraction = (((x & mantissa) + mantissa) >> 23) & one  # bit 0: mantissa non-zero
-    nan = (special >> 8) & fraction
-    inf = (special >> 8) & (fraction ^ one)
-    nonzero = (((x & magnitude) + magnitude) >> 31) & one
-    negative = (x >> 31) & one & nonzero & (nan ^ one)
+    a = x & magnitude
+    nan = (a + below_nan) & sign
+    inf = ((a + below_inf) & sign) ^ nan
+    negative = x & ((a + magnitude) & sign)
+    negative ^= negative & nan
     return nan, inf, negative
 
 
 def _first(flags: int) -> int:
+    """Index of the lowest flagged lane."""
     return ((flags & -flags).bit_length() - 1) // 32
+
+
+_BELOW_0X7F = bytes(range(0x7F))
 
 
 def float32_depth_problem(data: bytes) -> str | None:
     """None when every float32 pixel of ``data`` is NaN or finite and >= 0; else what is wrong."""
+    if not data[3::4].translate(None, _BELOW_0X7F):
+        return None  # every top byte < 0x7F: positive (sign clear) and finite (exponent < 0xFF)
     _, inf, negative = _float32_flags(data)
     for flags, what in ((inf, "±Inf"), (negative, "negative")):
         if flags:
