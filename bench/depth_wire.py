@@ -11,13 +11,18 @@ Both processes share the host, so their monotonic clocks compare. The receiver a
 samples arrived in shared memory (``ZBytes.as_shm()``), which tells whether SHM was really used.
 
 Variants: ``shm``: Zenoh's defaults (shared memory on, payloads >= 3 KiB moved into it
-implicitly); ``noshm``: ``transport/shared_memory/enabled: false`` on both sides.
+implicitly); ``noshm``: ``transport/shared_memory/enabled: false`` on both sides. They alternate
+over ``--rounds`` rounds (each a fresh receiver process), so a change of load on the machine hits
+both alike; a 640x480 frame (614 KB) gets one round each, to show the trend with size. The codec
+costs (encode, decode with validation, for 16UC1 and for 32FC1 with NaN pixels, whose decode
+checks every pixel) are medians of in-process calls, beside the same frame as a JSON list.
 
-    .venv/bin/python bench/depth_wire.py [--frames 400] [--rate-hz 100]
+    .venv/bin/python bench/depth_wire.py [--frames 300] [--rounds 2] [--rate-hz 100]
 
 Last line: ``BENCH depth-wire e2e_us_p50=... e2e_us_p99=... e2e_noshm_us_p50=... e2e_noshm_us_p99=...
-encode_us_p50=... decode_us_p50=... decode32_us_p50=... bytes=... shm=...`` (``e2e_*`` with the
-defaults, ``shm``: the fraction of samples that arrived in shared memory with the defaults).
+e2e640_us_p50=... e2e640_noshm_us_p50=... encode_us_p50=... decode_us_p50=... decode32_us_p50=...
+bytes=... shm=...`` (``e2e_*``: 320x240 with the defaults; ``shm``: the fraction of those samples
+that arrived in shared memory).
 """
 
 from __future__ import annotations
@@ -56,10 +61,10 @@ def node(name: str, *, listen: tuple[str, ...] = (), connect: tuple[str, ...] = 
                                                                   zenoh_config=config)), announce=False)
 
 
-def frame_mm(seq: int) -> np.ndarray:
+def frame_mm(seq: int, height: int = HEIGHT, width: int = WIDTH) -> np.ndarray:
     """A person-sized blob 2.5 m away in front of a wall at 4 m, with dropouts; moves with ``seq``."""
-    v, u = np.mgrid[0:HEIGHT, 0:WIDTH]
-    depth = np.full((HEIGHT, WIDTH), 4000, np.uint16)
+    v, u = np.mgrid[0:height, 0:width] * (HEIGHT / height)
+    depth = np.full((height, width), 4000, np.uint16)
     body = ((u - 160 - (seq % 40)) / 45.0) ** 2 + ((v - 130) / 100.0) ** 2 < 1.0
     depth[body] = 2500
     depth[::13, ::7] = 0
@@ -99,25 +104,26 @@ def receive(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ publisher side
-def run_variant(label: str, config: str, args: argparse.Namespace) -> dict:
+def run_once(config: str, shape: tuple[int, int], frames: int, args: argparse.Namespace) -> dict:
+    """One receiver process, ``frames`` measured frames of ``shape``: latencies (µs) and SHM counts."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     rx = subprocess.Popen([sys.executable, __file__, "--receive", endpoint, "--config", config,
-                           "--frames", str(args.frames), "--warmup", str(args.warmup), "--timeout", "40"],
+                           "--frames", str(frames), "--warmup", str(args.warmup), "--timeout", "40"],
                           stdout=subprocess.PIPE, text=True)
     tx = node("depth-tx", connect=(endpoint,), config=config)
     try:
         pub = tx.publisher("sensor/depth", DepthImage)
         if not pub.wait_matched(15):
-            raise RuntimeError(f"{label}: the receiver never subscribed")
+            raise RuntimeError("the receiver never subscribed")
         time.sleep(0.3)  # let the subscriber's second (probe) declaration arrive too
-        frames = [frame_mm(i) for i in range(40)]
+        images = [frame_mm(i, *shape) for i in range(40)]
         period = 1.0 / args.rate_hz
         next_t = time.monotonic()
-        for i in range(args.warmup + args.frames + 20):  # a few spare frames in case one is dropped
+        for i in range(args.warmup + frames + 20):  # a few spare frames in case one is dropped
             if rx.poll() is not None:
                 break
             # the header is stamped now (monotonic): the measured time includes building and encoding
-            pub.put(DepthImage.from_array(pub.header(), frames[i % len(frames)], **INTRINSICS))
+            pub.put(DepthImage.from_array(pub.header(), images[i % len(images)], **INTRINSICS))
             next_t += period
             time.sleep(max(0.0, next_t - time.monotonic()))
         out, _ = rx.communicate(timeout=45)
@@ -126,12 +132,27 @@ def run_variant(label: str, config: str, args: argparse.Namespace) -> dict:
             rx.kill()
         tx.close()
     result = json.loads(out.strip().splitlines()[-1])
-    lat = np.asarray(result["latency_ns"], float) / 1e3
-    p50, p99 = (np.percentile(lat, [50, 99]) if lat.size else (float("nan"), float("nan")))
-    shm_frac = result["shm"] / max(1, result["samples"])
-    print(f"{label:<7} n={lat.size:<4} p50 {p50:8.0f} us  p99 {p99:8.0f} us  max {lat.max() if lat.size else 0:8.0f} us"
-          f"  in shared memory: {result['shm']}/{result['samples']}  decode errors: {result['decode_errors']}")
-    return {"p50": p50, "p99": p99, "shm": shm_frac, "n": int(lat.size)}
+    result["latency_us"] = [ns / 1e3 for ns in result.pop("latency_ns")]
+    return result
+
+
+def measure(configs: dict[str, str], shape: tuple[int, int], frames: int, rounds: int,
+            args: argparse.Namespace) -> dict[str, dict]:
+    """Each variant ``rounds`` times, alternating (so a load change on the machine hits both alike)."""
+    runs: dict[str, list[dict]] = {label: [] for label in configs}
+    for _ in range(rounds):
+        for label, config in configs.items():
+            runs[label].append(run_once(config, shape, frames, args))
+    out = {}
+    for label, results in runs.items():
+        lat = np.asarray([v for r in results for v in r["latency_us"]])
+        shm, samples = sum(r["shm"] for r in results), sum(r["samples"] for r in results)
+        errors = sum(r["decode_errors"] for r in results)
+        p50, p99 = np.percentile(lat, [50, 99]) if lat.size else (float("nan"), float("nan"))
+        print(f"  {label:<6} {shape[1]}x{shape[0]}  n={lat.size:<5} p50 {p50:7.0f} us  p99 {p99:7.0f} us  "
+              f"max {lat.max() if lat.size else 0:7.0f} us  in shared memory {shm}/{samples}  decode errors {errors}")
+        out[label] = {"p50": p50, "p99": p99, "shm": shm / max(1, samples), "n": int(lat.size)}
+    return out
 
 
 def time_us(fn, repeat: int) -> float:
@@ -176,7 +197,8 @@ def codec_costs() -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--frames", type=int, default=400, help="measured frames per variant")
+    parser.add_argument("--frames", type=int, default=300, help="measured 320x240 frames per variant and round")
+    parser.add_argument("--rounds", type=int, default=2, help="rounds, alternating the variants")
     parser.add_argument("--warmup", type=int, default=60, help="frames sent before measuring")
     parser.add_argument("--rate-hz", type=float, default=100.0, help="publication rate")
     parser.add_argument("--receive", default="", help=argparse.SUPPRESS)
@@ -190,14 +212,20 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         no_shm = Path(tmp) / "no_shm.json5"
         no_shm.write_text(NO_SHM)
-        print(f"publish -> receive, {WIDTH}x{HEIGHT} 16UC1 at {args.rate_hz:.0f} Hz, two processes over tcp loopback:")
-        shm = run_variant("shm", "", args)
-        plain = run_variant("noshm", str(no_shm), args)
-    ratio = plain["p50"] / shm["p50"] if shm["p50"] else float("nan")
-    print(f"shared memory: {shm['shm'] * 100:.0f} % of samples arrived in it with the defaults; p50 without / with "
-          f"= {ratio:.2f} (in {time.monotonic() - t0:.0f} s)")
+        configs = {"shm": "", "noshm": str(no_shm)}
+        print(f"publish -> receive, 16UC1 at {args.rate_hz:.0f} Hz, two processes over tcp loopback "
+              f"({args.rounds} alternating rounds per variant):")
+        small = measure(configs, (HEIGHT, WIDTH), args.frames, args.rounds, args)
+        print("  and a 640x480 frame (614 KB), one round each:")
+        large = measure(configs, (2 * HEIGHT, 2 * WIDTH), args.frames // 2, 1, args)
+    shm, plain = small["shm"], small["noshm"]
+    for name, r in (("320x240", small), ("640x480", large)):
+        print(f"shared memory, {name}: {r['shm']['shm'] * 100:.0f} % of samples arrived in it with the defaults; "
+              f"without / with: p50 {r['noshm']['p50'] / r['shm']['p50']:.2f}, p99 {r['noshm']['p99'] / r['shm']['p99']:.2f}")
+    print(f"(in {time.monotonic() - t0:.0f} s)")
     print(f"BENCH depth-wire e2e_us_p50={shm['p50']:.0f} e2e_us_p99={shm['p99']:.0f} "
           f"e2e_noshm_us_p50={plain['p50']:.0f} e2e_noshm_us_p99={plain['p99']:.0f} "
+          f"e2e640_us_p50={large['shm']['p50']:.0f} e2e640_noshm_us_p50={large['noshm']['p50']:.0f} "
           f"encode_us_p50={costs['encode_us']:.0f} decode_us_p50={costs['decode_us']:.0f} "
           f"decode32_us_p50={costs['decode32_us']:.0f} bytes={costs['bytes']} shm={shm['shm']:.2f}")
     return 0 if shm["n"] and plain["n"] else 1
