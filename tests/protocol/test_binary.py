@@ -207,3 +207,24 @@ def test_schema_describes_the_metadata_and_names_the_blob() -> None:
     assert "data" not in own["properties"] and "data" not in own["required"]
     assert own["x-kagami-blob"]["field"] == "data" and "x-kagami-binary" in own["x-kagami-blob"]["wire"]
     assert own["properties"]["encoding"]["enum"] == ["16UC1", "32FC1"]
+
+
+class Chunk(p.Message, frozen=True, forbid_unknown_fields=True):
+    """Any message with a blob gets the binary encoding (as issue 16's audio chunk will)."""
+
+    BLOB = "samples"
+    rate_hz: int
+    samples: bytes
+
+
+def test_any_message_with_a_blob_travels_binary() -> None:
+    chunk = Chunk(header=H, rate_hz=16000, samples=b"\x01\x00\xff\x7f" * 100)
+    assert p.encoding_string(Chunk) == "application/x-kagami-binary;kagami.Chunk/1"
+    data = p.encode(chunk)
+    assert data[:4] == b"KGMB" and data.endswith(chunk.samples)
+    assert p.decode(data, Chunk, encoding=p.encoding_string(Chunk)) == chunk
+    assert to_builtins(chunk)["samples"] == {"bytes": 400}
+    with pytest.raises(p.EncodeError, match="only in the binary encoding"):
+        p.encode_json(chunk)
+    with pytest.raises(p.DecodeError, match="holds 'kagami.Chunk/1', expected 'kagami.DepthImage/1'"):
+        p.decode(data, p.DepthImage)
