@@ -61,12 +61,13 @@ def main() -> None:
         print(f"renderer set up in {(time.perf_counter() - t_setup) * 1e3:.0f} ms "
               f"({sim.intrinsics.width}x{sim.intrinsics.height}, hfov {sim.intrinsics.hfov_deg:.0f}°)")
         sim.render_clean(sk.at(0.0))  # warm-up (first render compiles shaders)
+        ray_scale = sim.intrinsics.ray_scale()
         for k in range(args.frames):
             points = sk.at(float(times[k % len(times)]))
             t0 = time.perf_counter()
             clean = sim.render_clean(points)
             t1 = time.perf_counter()
-            noisy = apply_noise(clean, noise, rng)
+            noisy = apply_noise(clean, noise, rng, ray_scale)
             t2 = time.perf_counter()
             render_ms.append((t1 - t0) * 1e3)
             noise_ms.append((t2 - t1) * 1e3)

@@ -98,6 +98,24 @@ def test_a_wall_reads_its_distance_in_every_pixel_z_depth_not_ray_length(distanc
     assert ray_at_corner - distance > 0.2 * distance  # a ray-length image would differ clearly there
 
 
+@pytest.mark.parametrize("camera", [CameraSpec(camera_pitch_deg=20.0),
+                                    CameraSpec(image_width=160, image_height=120, hfov_deg=60.0,
+                                               camera_height_m=0.8, camera_pitch_deg=-5.0)])
+def test_a_tilted_camera_sees_the_floor_where_its_rays_meet_it(camera):
+    scene = DepthScene(camera, SceneSpec(wall_distance_m=0.0), plan=())
+    with DepthCamera(scene) as cam:
+        depth = cam.render()
+    k, pose = cam.intrinsics, cam.pose
+    v, u = np.mgrid[0:k.height, 0:k.width]
+    rays = pose.to_world(k.back_project(u, v, 1.0)) - pose.position  # z-depth 1 along each pixel's ray
+    down = rays[..., 2] < -1e-3
+    expected = np.where(down, camera.camera_height_m / np.where(down, -rays[..., 2], 1.0), 0.0)
+    hit = down & (expected < 7.0)  # inside the 8 m floor, not at its rim
+    assert hit.mean() > 0.2
+    assert np.abs(depth[hit] - expected[hit]).max() < 0.005 * expected[hit].max()
+    assert not depth[~down].any()  # above the horizon: nothing, no return
+
+
 def test_nothing_in_view_is_no_return():
     scene = DepthScene(CameraSpec(), SceneSpec(wall_distance_m=0.0, floor=False), plan=())
     with DepthCamera(scene) as cam:
@@ -192,6 +210,18 @@ def test_range_noise_grows_with_distance_on_a_flat_wall():
         stds[distance] = err.std()
         assert stds[distance] == pytest.approx(tofnoise.sigma_at(distance, 0.001, 0.001), rel=0.05)
     assert stds[1.0] == pytest.approx(0.002, rel=0.05) and stds[3.0] == pytest.approx(0.010, rel=0.05)
+
+
+def test_range_noise_follows_the_ray_length_off_axis():
+    clean = wall_depth(3.0)
+    scale = CameraSpec().intrinsics().ray_scale()
+    assert scale[120, 160] == pytest.approx(1.0, abs=1e-4) and scale[0, 0] == pytest.approx(1.327, abs=0.002)
+    err = (tofnoise.range_noise(clean, 0.001, 0.001, np.random.default_rng(5), scale) - clean).astype(np.float64)
+    for rows, cols in ((slice(100, 140), slice(130, 190)), (slice(0, 40), slice(0, 60))):  # centre, corner
+        s = float(scale[rows, cols].mean())
+        assert err[rows, cols].std() == pytest.approx(tofnoise.sigma_at(3.0 * s, 0.001, 0.001) / s, rel=0.06)
+    gated = tofnoise.range_gate(clean, 0.0, 3.5, scale)  # 3.5 m along the ray: the corners are out of range
+    assert gated[120, 160] == pytest.approx(3.0, abs=1e-3) and gated[0, 0] == 0.0
 
 
 def _step_image() -> np.ndarray:

@@ -73,6 +73,7 @@ class DepthSimulator:
         self.scene = DepthScene(camera, scene)
         self.camera = DepthCamera(self.scene)
         self.rng = np.random.default_rng(seed)
+        self._ray_scale = self.camera.intrinsics.ray_scale()
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -89,7 +90,7 @@ class DepthSimulator:
 
     def frame(self, points: dict[str, np.ndarray], t: float = 0.0) -> DepthFrame:
         """A noisy frame of skeleton ``points`` (name -> (3,), human frame) and its ground truth."""
-        depth = apply_noise(self.render_clean(points), self.noise, self.rng)
+        depth = apply_noise(self.render_clean(points), self.noise, self.rng, self._ray_scale)
         world = np.stack([np.asarray(points[n], dtype=float) for n in bvh.DESCRIPTORS])
         return DepthFrame(float(t), depth, self.intrinsics, self.pose, bvh.DESCRIPTORS,
                           world, self.pose.to_camera(world))

@@ -75,6 +75,12 @@ class Intrinsics:
         y = (np.asarray(v, dtype=float) - self.cy) * z / self.fy
         return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
 
+    def ray_scale(self) -> np.ndarray:
+        """(H, W) float32: each pixel's ray length per metre of z-depth, ``sqrt(1 + x² + y²)`` with
+        ``x = (u - cx) / fx``, ``y = (v - cy) / fy`` (1 on the axis, about 1.33 in a 70° camera's corners)."""
+        v, u = np.mgrid[0:self.height, 0:self.width]
+        return np.sqrt(1.0 + ((u - self.cx) / self.fx) ** 2 + ((v - self.cy) / self.fy) ** 2).astype(np.float32)
+
     def point_cloud(self, depth: np.ndarray) -> np.ndarray:
         """Every pixel of a depth image (H, W) back-projected: (H, W, 3); no-return pixels give Z = 0."""
         if depth.shape != (self.height, self.width):

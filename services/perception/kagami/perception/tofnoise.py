@@ -18,12 +18,14 @@ switched off by a zero parameter:
   deviation ≤ 17 mm (NFOV, up to its ~4 m operating range), systematic error < 11 mm + 0.1 %
   of distance; Kinect v2 measurements (Fankhauser et al., "Kinect v2 for mobile robot
   navigation: evaluation and modeling", ICAR 2015) of a few millimetres at 1 m growing
-  roughly quadratically with distance. The noise is applied to z-depth (a ray's noise scaled by
-  its cosine: below 20 % at this field of view's corners, ignored).
-* :func:`range_gate` — no return (0) nearer than ``min_range_m`` or beyond ``max_range_m``
-  (0 = no limit): the camera's operating range (Azure Kinect NFOV unbinned 0.5-3.86 m, binned
-  0.5-5.46 m; Kinect v2 0.5-4.5 m). The defaults (0.25 m, 5 m) keep the 4 m wall of the
-  simulated scene in range and the far floor corners out.
+  roughly quadratically with distance. A ToF camera measures along each pixel's ray: given the
+  image's ``ray_scale`` (ray length per metre of z-depth, :meth:`Intrinsics.ray_scale
+  <kagami.perception.pinhole.Intrinsics.ray_scale>`), the range is ``r = z * ray_scale`` and the
+  z-depth noise ``sigma(r) / ray_scale``; without it every pixel is treated as on the axis.
+* :func:`range_gate` — no return (0) at a range (``r``, as above) nearer than ``min_range_m``
+  or beyond ``max_range_m`` (0 = no limit): the camera's operating range (Azure Kinect NFOV unbinned 0.5-3.86 m, binned
+  0.5-5.46 m; Kinect v2 0.5-4.5 m). The defaults (0.25 m, 6 m) keep the whole simulated room
+  in range (its wall is 4 m away in z-depth, 5.3 m along the rays to the image corners).
 * :func:`dropouts` — each valid pixel independently gives no return with probability
   ``pixel_dropout`` (low-reflectance or saturated pixels).
 
@@ -56,7 +58,7 @@ class ToFNoise:
         "help": "ToF noise: probability that a pixel gives no return (0: off)"})
     min_range_m: float = field(default=0.25, metadata={
         "help": "ToF noise: no return nearer than this, metres (0: off)"})
-    max_range_m: float = field(default=5.0, metadata={
+    max_range_m: float = field(default=6.0, metadata={
         "help": "ToF noise: no return beyond this, metres (0: no limit)"})
 
     def __post_init__(self) -> None:
@@ -112,11 +114,23 @@ def sigma_at(z: np.ndarray | float, sigma_0_m: float, sigma_quad: float) -> np.n
     return sigma_0_m + sigma_quad * np.square(z)
 
 
-def range_noise(depth: np.ndarray, sigma_0_m: float, sigma_quad: float, rng: np.random.Generator) -> np.ndarray:
-    """Range-dependent Gaussian noise on every valid pixel (no-return pixels stay 0)."""
+def _scale(depth: np.ndarray, ray_scale: np.ndarray | None) -> np.ndarray | np.float32:
+    if ray_scale is None:
+        return np.float32(1.0)
+    if ray_scale.shape != depth.shape:
+        raise ValueError(f"ray_scale is {ray_scale.shape}, the depth image {depth.shape}")
+    return ray_scale.astype(np.float32, copy=False)
+
+
+def range_noise(depth: np.ndarray, sigma_0_m: float, sigma_quad: float, rng: np.random.Generator,
+                ray_scale: np.ndarray | None = None) -> np.ndarray:
+    """Range-dependent Gaussian noise on every valid pixel (no-return pixels stay 0): along each
+    ray, ``sigma(r)`` at range ``r = z * ray_scale``, so ``sigma(r) / ray_scale`` in z-depth."""
     d = check_depth(depth)
     valid = d > 0
-    noise = rng.standard_normal(d.shape, dtype=np.float32) * sigma_at(d, sigma_0_m, sigma_quad).astype(np.float32)
+    scale = _scale(d, ray_scale)
+    sigma = (sigma_at(d * scale, sigma_0_m, sigma_quad) / scale).astype(np.float32)
+    noise = rng.standard_normal(d.shape, dtype=np.float32) * sigma
     out = np.where(valid, d + noise, np.float32(0.0))
     return np.where(valid, np.maximum(out, np.float32(1e-4)), out).astype(np.float32)
 
@@ -154,12 +168,15 @@ def flying_pixels(depth: np.ndarray, flying_prob: float, edge_jump_m: float,
     return np.where(pick, lo + w * (hi - lo), d).astype(np.float32)
 
 
-def range_gate(depth: np.ndarray, min_range_m: float, max_range_m: float) -> np.ndarray:
-    """No return (0) nearer than ``min_range_m`` or beyond ``max_range_m`` (0: no limit)."""
+def range_gate(depth: np.ndarray, min_range_m: float, max_range_m: float,
+               ray_scale: np.ndarray | None = None) -> np.ndarray:
+    """No return (0) at a range ``z * ray_scale`` nearer than ``min_range_m`` or beyond
+    ``max_range_m`` (0: no limit)."""
     d = check_depth(depth)
-    out = d < min_range_m
+    r = d * _scale(d, ray_scale)
+    out = r < min_range_m
     if max_range_m > 0:
-        out |= d > max_range_m
+        out |= r > max_range_m
     return np.where(out, np.float32(0.0), d)
 
 
@@ -169,17 +186,19 @@ def dropouts(depth: np.ndarray, pixel_dropout: float, rng: np.random.Generator) 
     return np.where(rng.random(d.shape, dtype=np.float32) < pixel_dropout, np.float32(0.0), d)
 
 
-def apply_noise(depth: np.ndarray, noise: ToFNoise, rng: np.random.Generator) -> np.ndarray:
-    """Every enabled effect, in order: flying pixels, range noise, range gate, dropouts."""
+def apply_noise(depth: np.ndarray, noise: ToFNoise, rng: np.random.Generator,
+                ray_scale: np.ndarray | None = None) -> np.ndarray:
+    """Every enabled effect, in order: flying pixels, range noise, range gate, dropouts
+    (``ray_scale``: see :func:`range_noise`; None treats every pixel as on the axis)."""
     d = check_depth(depth)
     if noise.is_identity:
         return d.copy()
     if noise.flying_prob:
         d = flying_pixels(d, noise.flying_prob, noise.edge_jump_m, rng)
     if noise.sigma_0_m or noise.sigma_quad:
-        d = range_noise(d, noise.sigma_0_m, noise.sigma_quad, rng)
+        d = range_noise(d, noise.sigma_0_m, noise.sigma_quad, rng, ray_scale)
     if noise.min_range_m or noise.max_range_m:
-        d = range_gate(d, noise.min_range_m, noise.max_range_m)
+        d = range_gate(d, noise.min_range_m, noise.max_range_m, ray_scale)
     if noise.pixel_dropout:
         d = dropouts(d, noise.pixel_dropout, rng)
     return d
