@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+# Offscreen rendering in-process (the simulated depth camera's tests): MuJoCo picks its OpenGL backend
+# once, when first imported, and any test module may import it first; headless, only EGL works.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from support.harness import ServiceProcess, TestBus
 

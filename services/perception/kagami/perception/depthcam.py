@@ -1,7 +1,10 @@
 """The simulated camera's exposure: MuJoCo renders a :class:`DepthScene` into a metric depth image.
 
-Offscreen and headless: ``MUJOCO_GL=egl`` (set here when unset, before MuJoCo is imported; the
-software Mesa shipped with the wheels works). The image is **z-depth**: float32 metres along the
+Offscreen and headless: ``MUJOCO_GL=egl`` (set here when unset; the software Mesa shipped with
+the wheels works). MuJoCo reads the variable once, at its first import: a process that imports
+MuJoCo before this module must set ``MUJOCO_GL=egl`` itself (headless, MuJoCo's default GLFW
+backend aborts the process when the renderer is created; the test suite's ``tests/conftest.py``
+sets it). The image is **z-depth**: float32 metres along the
 optical axis (the ``Z`` of :mod:`kagami.perception.pinhole`, what a ToF camera's driver reports
 after its own ray-to-plane correction), not the length of each pixel's ray. MuJoCo's depth buffer
 holds exactly that after its linearisation (``near / far`` of the perspective projection
