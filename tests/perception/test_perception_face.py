@@ -9,7 +9,8 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
-from kagami.perception.face import Box, FaceTracker, TrackerConfig  # noqa: E402
+from kagami.perception.face import (  # noqa: E402
+    Box, FaceTracker, TrackerConfig, detect_faces, load_cascade, merge_boxes)
 from kagami.perception.headpose import AngleConfig, HeadPoseEstimator, pan_tilt  # noqa: E402
 from support.harness import shared_data  # noqa: E402
 
@@ -160,3 +161,126 @@ def test_bad_frames_and_config_rejected():
         AngleConfig(focal_px=-1.0)
     with pytest.raises(ValueError, match="cascade"):
         FaceTracker(TrackerConfig(cascade="no_such_cascade.xml"))
+
+
+# --- which face is acquired: the nearest (largest) one, then locked -------------------------------------------
+
+TWO_PEOPLE = {"left": (234, 28, 178), "right": (786, 63, 173)}  # fr_two_people.jpg faces: x, y, width (px)
+ASTRONAUT_FACE = (176, 66, 96)  # the face in skimage's astronaut photo (512 x 512): x, y, width (px)
+GRAY = 100
+
+
+def face_patch(img: np.ndarray, box: tuple[int, int, int], width: float) -> tuple[np.ndarray, float, float]:
+    """The face ``box`` of ``img`` with one box width of its surroundings, scaled so the face is ``width``
+    px wide; returns (patch, face centre x, face centre y) in patch pixels."""
+    x, y, w = box
+    x0, y0 = max(0, x - w), max(0, y - w)
+    crop = img[y0:y + 2 * w, x0:x + 2 * w]
+    s = width / w
+    patch = cv2.resize(crop, None, fx=s, fy=s, interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
+    return patch, (x - x0 + w / 2) * s, (y - y0 + w / 2) * s
+
+
+def compose(*faces: tuple[np.ndarray, float, float, float, float]) -> np.ndarray:
+    """A 640x480 frame with each (patch, cx, cy, at_x, at_y) pasted so its face centre is at (at_x, at_y)."""
+    out = np.full((H, W, 3), GRAY, np.uint8)
+    for patch, cx, cy, ax, ay in faces:
+        fx, fy = int(round(ax - cx)), int(round(ay - cy))
+        x0, y0 = max(0, fx), max(0, fy)
+        x1, y1 = min(W, fx + patch.shape[1]), min(H, fy + patch.shape[0])
+        out[y0:y1, x0:x1] = patch[y0 - fy:y1 - fy, x0 - fx:x1 - fx]
+    return out
+
+
+def astronaut() -> np.ndarray:
+    """skimage's bundled astronaut photograph (real face pixels, no shared data needed), BGR."""
+    data = pytest.importorskip("skimage.data", reason="scikit-image (dev dependency) gives the bundled "
+                                                      "astronaut photograph")
+    return np.ascontiguousarray(data.astronaut()[:, :, ::-1])
+
+
+def assert_locked_on(obs, x: float, y: float, width: float) -> None:
+    assert obs.tracked and obs.box is not None
+    assert abs(obs.box.cx - x) < 0.3 * width and abs(obs.box.cy - y) < 0.3 * width, (obs.box, x, y)
+    assert 0.65 * width < obs.box.w < 1.5 * width, (obs.box, width)
+
+
+def operator_and_background(near, far, near_w: float = 71, far_w: float = 50):
+    """Frames of an operator (face ``near_w`` px, turning: moving right 2 px per frame) at (420, 250) and a
+    person further back (``far_w`` px, still) at (150, 200): the sizes the issue's user measured."""
+    a, b = face_patch(*near, near_w), face_patch(*far, far_w)
+    return [(compose((*a, 420 + 2 * k, 250), (*b, 150, 200)), 420 + 2 * k) for k in range(20)]
+
+
+def check_operator_wins_and_stays(frames, near_w: float = 71) -> None:
+    tracker = FaceTracker()
+    for frame, x in frames:
+        assert_locked_on(tracker.update(frame), x, 250, near_w)  # never the face further back
+    assert tracker.acquisitions == 1
+
+
+@pytest.mark.parametrize("operator", ["left", "right"])
+def test_two_people_photo_the_nearer_larger_face_is_acquired_and_kept(operator):
+    img = photo("fr_two_people.jpg")
+    other = "right" if operator == "left" else "left"
+    check_operator_wins_and_stays(operator_and_background((img, TWO_PEOPLE[operator]), (img, TWO_PEOPLE[other])))
+
+
+@pytest.mark.parametrize("near_w,far_w", [(71, 50), (62, 46), (90, 60), (120, 71)])
+def test_astronaut_at_two_sizes_the_larger_wins_and_the_lock_holds(near_w, far_w):
+    img = astronaut()
+    frames = operator_and_background((img, ASTRONAUT_FACE), (img, ASTRONAUT_FACE), near_w, far_w)
+    check_operator_wins_and_stays(frames, near_w)
+
+
+def test_a_locked_smaller_face_is_kept_when_a_larger_one_appears():
+    img = astronaut()
+    small, large = face_patch(img, ASTRONAUT_FACE, 56), face_patch(img, ASTRONAUT_FACE, 90)
+    tracker = FaceTracker()
+    assert_locked_on(tracker.update(compose((*small, 160, 200))), 160, 200, 56)  # alone in view: acquired
+    for k in range(15):  # the larger face enters and stays; the locked one moves a little
+        assert_locked_on(tracker.update(compose((*small, 160 + k, 200), (*large, 440, 260))), 160 + k, 200, 56)
+    assert tracker.acquisitions == 1
+
+
+def test_detections_of_one_face_at_both_scales_are_merged():
+    a, b, c = Box(100, 100, 50, 50), Box(104, 98, 56, 56), Box(300, 100, 40, 40)
+    assert merge_boxes([c, a, b]) == [b, c]  # b and a are one face (the larger kept); largest first
+    nested = [Box(100, 100, 50, 50), Box(110, 110, 20, 20)]  # sizes too different: two faces
+    assert merge_boxes(nested) == nested
+    cfg = TrackerConfig()
+    gray = cv2.cvtColor(compose((*face_patch(astronaut(), ASTRONAUT_FACE, 98), 320, 240)), cv2.COLOR_BGR2GRAY)
+    faces = detect_faces(load_cascade(cfg.cascade), gray, cfg)  # 49 px at the 320 px detection size: both bands
+    assert len(faces) == 1 and abs(faces[0].cx - 320) < 20
+
+
+def test_still_image_head_source_is_tracked_at_every_tick(tmp_path):
+    from kagami.perception.headsource import make_head_source
+    from kagami.perception.sources import SourceSpec
+
+    path = tmp_path / "me.png"
+    cv2.imwrite(str(path), compose((*face_patch(astronaut(), ASTRONAUT_FACE, 90), 300, 220)))
+    head = make_head_source(SourceSpec("video", str(path)), loop=False)
+    try:
+        samples = [head.sample(t) for t in (0.0, 0.05, 3.0, 60.0)]
+    finally:
+        head.close()
+    assert all(s is not None and s.tracked and abs(s.pan) < 0.01 and abs(s.tilt) < 0.01 for s in samples)
+
+
+def test_headpose_cli_takes_a_still_image_and_rejects_an_unreadable_one(tmp_path, capsys):
+    from kagami.perception.cli import headpose_main
+
+    path = tmp_path / "me.jpg"
+    cv2.imwrite(str(path), compose((*face_patch(astronaut(), ASTRONAUT_FACE, 90), 300, 220)))
+    assert headpose_main([str(path)]) == 0
+    out = capsys.readouterr()
+    lines = out.out.strip().splitlines()
+    assert lines[0] == "time,pan,tilt,tracked" and lines[1] == "0.000000,0.000000,0.000000,1"
+    assert len(lines) == 3 and lines[2].startswith("BENCH headpose frames=1 tracked=1 fps=")
+    assert "face acquired at t=0.000 s" in out.err and "w=" in out.err
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"not really" * 50)
+    assert headpose_main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read image" in err and "broken.png" in err and "Traceback" not in err

@@ -7,7 +7,7 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
-from kagami.perception.video import Camera, VideoFile  # noqa: E402
+from kagami.perception.video import Camera, StillImage, VideoFile, is_still_image, open_frames  # noqa: E402
 
 
 @pytest.fixture
@@ -64,3 +64,28 @@ def test_camera_reader_thread_gives_the_newest_frame(numbered_video):
 def test_camera_that_cannot_open_is_a_clear_error():
     with pytest.raises(ValueError, match="cannot open camera"):
         Camera(97)
+
+
+def test_still_image_is_a_one_frame_source_that_never_ends(tmp_path):
+    img = np.full((48, 64, 3), 70, np.uint8)
+    png = tmp_path / "still.png"
+    cv2.imwrite(str(png), img)
+    disguised = tmp_path / "still.avi"  # an image by its content, whatever its name
+    disguised.write_bytes(png.read_bytes())
+    for path in (png, disguised):
+        assert is_still_image(path)
+        src = open_frames(path, loop=False)
+        assert isinstance(src, StillImage) and src.frame_count == 1
+        assert all(level(src.frame_at(t)) == 7 for t in (0.0, 0.5, 100.0)) and not src.ended
+        assert [(t, level(f)) for t, f in src.frames()] == [(0.0, 7)]
+        src.close()
+
+
+def test_video_files_still_open_as_videos_and_bad_images_are_clear_errors(numbered_video, tmp_path):
+    assert not is_still_image(numbered_video) and isinstance(open_frames(numbered_video), VideoFile)
+    bad = tmp_path / "bad.jpg"
+    bad.write_bytes(b"not an image" * 100)
+    with pytest.raises(ValueError, match="cannot read image"):
+        open_frames(bad)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        open_frames(tmp_path / "none.png")

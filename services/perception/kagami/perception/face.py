@@ -6,8 +6,13 @@ box, frame after frame, for ONE person:
 
 * Acquisition: the frontal-face Haar cascade shipped with opencv-python-headless 4.x
   (``cv2.data.haarcascades``) runs on the whole frame, downscaled to ``detect_width`` pixels
-  (faces from ``min_face_px`` at that width, i.e. 48 px in a 640-pixel frame by default, with a
-  coarse scale step ``acquire_scale_factor``); the largest face (the nearest person) is taken.
+  (faces from ``min_face_px`` at that width, i.e. 48 px in a 640-pixel frame by default), in two
+  size bands merged into one list (:func:`detect_faces`): OpenCV scans the pyramid levels of
+  windows up to twice the cascade's 24 px at a 2-pixel stride and larger ones at 1 pixel, so the
+  small band takes a fine scale step (``acquire_fine_scale_factor``) and the large band a coarse
+  one (``acquire_scale_factor``). The largest face (the nearest person) is taken. With one coarse
+  step for all sizes, a near operator's 71 px face (in a 640-pixel frame) was often missed while
+  a 50 px face further back was found (see the perception README, "Which face is acquired").
 * Tracking: later frames search only a window around the current box (``roi_margin`` box widths
   on each side) at a few scales near the current size, which is fast and keeps the same person
   when several faces are visible. A detection further than ``gate`` box widths from the current
@@ -68,6 +73,7 @@ class TrackerConfig:
     detect_width: int = 320
     scale_factor: float = 1.1
     acquire_scale_factor: float = 1.2
+    acquire_fine_scale_factor: float = 1.1
     min_neighbors: int = 4
     min_face_px: int = 24
     roi_margin: float = 0.8
@@ -82,7 +88,8 @@ class TrackerConfig:
             raise ValueError(f"smoothing must be in (0, 1], got {self.smoothing}")
         if self.detect_width < 32 or self.min_face_px < 12 or self.roi_face_px < 24:
             raise ValueError("detect_width >= 32, min_face_px >= 12, roi_face_px >= 24 required")
-        if not (self.scale_factor > 1.0 and self.acquire_scale_factor > 1.0 and self.min_neighbors >= 0):
+        if not (self.scale_factor > 1.0 and self.acquire_scale_factor > 1.0 and self.acquire_fine_scale_factor > 1.0
+                and self.min_neighbors >= 0):
             raise ValueError("scale factors must be > 1 and min_neighbors >= 0")
         if not (0 <= self.hold_frames <= self.lose_frames):
             raise ValueError("need 0 <= hold_frames <= lose_frames")
@@ -108,14 +115,47 @@ def to_gray(frame: np.ndarray) -> np.ndarray:
     raise ValueError(f"expected a gray, BGR or BGRA image, got shape {frame.shape}")
 
 
+STRIDE_ONE_FACTOR = 2.0
+"""OpenCV's cascade scans a pyramid level at a 1-pixel stride only when the window is more than this
+factor times the cascade's own size (24 px for the frontal face), at a 2-pixel stride below
+(``yStep = factor > 2 ? 1 : 2`` in cascadedetect.cpp)."""
+
+
+def same_face(a: Box, b: Box) -> bool:
+    """Two detections of one face: centres within 0.4 of the smaller width, sizes within 1.6x."""
+    small, large = sorted((a.w, b.w))
+    return math.hypot(a.cx - b.cx, a.cy - b.cy) < 0.4 * small and large < 1.6 * small
+
+
+def merge_boxes(boxes: list[Box]) -> list[Box]:
+    """One box per face, largest first: a box that is :func:`same_face` as a larger one is dropped."""
+    kept: list[Box] = []
+    for b in sorted(boxes, key=lambda b: -b.w * b.h):
+        if not any(same_face(b, k) for k in kept):
+            kept.append(b)
+    return kept
+
+
 def detect_faces(cascade: cv2.CascadeClassifier, gray: np.ndarray, cfg: TrackerConfig) -> list[Box]:
-    """Every face in the whole frame (full-frame pixels), largest first."""
+    """Every face in the whole frame (full-frame pixels), largest first.
+
+    The frame is downscaled to ``detect_width`` and searched in two size bands, merged
+    (:func:`merge_boxes`): windows up to :data:`STRIDE_ONE_FACTOR` times the cascade's size, which
+    OpenCV scans at a 2-pixel stride, at the fine step ``acquire_fine_scale_factor`` (more levels
+    make up for the coarse stride, so a face between two levels still gathers ``min_neighbors``
+    overlapping hits), and larger windows (1-pixel stride) at the coarse step
+    ``acquire_scale_factor``. Cost: about 1.4 times one coarse pass (README, "Which face is
+    acquired").
+    """
     s = min(1.0, cfg.detect_width / gray.shape[1])
     small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1.0 else gray
-    found = cascade.detectMultiScale(small, cfg.acquire_scale_factor, cfg.min_neighbors,
-                                     minSize=(cfg.min_face_px, cfg.min_face_px))
-    boxes = [Box(float(x), float(y), float(w), float(h)).scaled(1.0 / s) for (x, y, w, h) in found]
-    return sorted(boxes, key=lambda b: -b.w * b.h)
+    split = int(STRIDE_ONE_FACTOR * max(cascade.getOriginalWindowSize()))  # 48 px at detect_width
+    found = list(cascade.detectMultiScale(small, cfg.acquire_scale_factor, cfg.min_neighbors,
+                                          minSize=(max(split + 1, cfg.min_face_px),) * 2))
+    if cfg.min_face_px <= split:
+        found += list(cascade.detectMultiScale(small, cfg.acquire_fine_scale_factor, cfg.min_neighbors,
+                                               minSize=(cfg.min_face_px,) * 2, maxSize=(split, split)))
+    return merge_boxes([Box(float(x), float(y), float(w), float(h)).scaled(1.0 / s) for (x, y, w, h) in found])
 
 
 def detect_near(cascade: cv2.CascadeClassifier, gray: np.ndarray, box: Box, cfg: TrackerConfig) -> list[Box]:

@@ -1,7 +1,8 @@
 """Head pose sources (paper Section VI): synthetic motion, a video file or a camera.
 
 ``make_head_source(spec, ...)`` builds the source a :class:`~kagami.perception.sources.SourceSpec`
-names. Each source answers ``sample(t)`` (seconds since the stream started) with a
+names (``video:FILE`` takes a still image too: its one frame is tracked at every tick). Each
+source answers ``sample(t)`` (seconds since the stream started) with a
 :class:`~kagami.perception.headpose.HeadSample`, or None when it has nothing (a video that ended,
 a camera with no frame yet). No Zenoh here; cv2 is imported only for video and camera sources.
 """
@@ -38,7 +39,7 @@ class SyntheticHead:
 
 @dataclass
 class FrameHead:
-    """Face tracking on frames from a :class:`VideoFile` or :class:`Camera`."""
+    """Face tracking on frames from a :class:`VideoFile`, :class:`StillImage` or :class:`Camera`."""
 
     frames: object
     estimator: object
@@ -74,12 +75,12 @@ def make_head_source(spec: SourceSpec, *, angles: AngleConfig = AngleConfig(), t
 
     from .face import TrackerConfig
     from .headpose import HeadPoseEstimator
-    from .video import Camera, VideoFile
+    from .video import Camera, open_frames
 
     cv2.setNumThreads(1)
     estimator = HeadPoseEstimator(angles, tracker_config or TrackerConfig())
     if spec.kind == "video":
-        return FrameHead(VideoFile(spec.arg, loop=loop), estimator, name=f"video:{spec.arg}")
+        return FrameHead(open_frames(spec.arg, loop=loop), estimator, name=f"video:{spec.arg}")
     if spec.kind == "camera":
         return FrameHead(Camera(int(spec.arg)), estimator, name=f"camera:{spec.arg}")
     raise ValueError(f"unknown head source {spec}")

@@ -1,10 +1,12 @@
-"""Frame sources for the face tracker: video files (replayed in real time) and cameras.
+"""Frame sources for the face tracker: video files (replayed in real time), still images and cameras.
 
 ``VideoFile`` plays a file on its own clock: ``frame_at(t)`` returns the frame shown ``t`` seconds
 after the start (grabbing and skipping frames to keep up, never decoding ahead), or None after
-the end (``loop`` wraps instead). ``Camera`` grabs frames from a webcam in a background thread so a
-reader always gets the newest one without blocking on the device. Both raise ValueError with a
-clear message when the file or device cannot be opened. Imports cv2, not Zenoh.
+the end (``loop`` wraps instead). ``StillImage`` is a photograph (png, jpg, ...) as a one-frame
+source that never ends. ``open_frames`` picks one of the two for a file. ``Camera`` grabs frames
+from a webcam in a background thread so a reader always gets the newest one without blocking on
+the device. All raise ValueError with a clear message when the file or device cannot be opened.
+Imports cv2, not Zenoh.
 """
 
 from __future__ import annotations
@@ -19,13 +21,39 @@ import cv2
 import numpy as np
 
 
-def open_video(path: str | Path) -> tuple[cv2.VideoCapture, float, int]:
-    """Open a video file: (capture, fps, frame count). Raises FileNotFoundError or ValueError."""
+IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".jpe", ".bmp", ".dib", ".tif", ".tiff", ".webp",
+                            ".pbm", ".pgm", ".ppm", ".pnm", ".jp2", ".sr", ".ras", ".exr", ".hdr", ".pic"})
+"""File name endings taken as still images (their content decides too: see :func:`is_still_image`)."""
+
+
+def _existing_file(path: str | Path, what: str) -> Path:
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(f"video file {p} does not exist")
+        raise FileNotFoundError(f"{what} {p} does not exist")
     if not p.is_file():
         raise ValueError(f"{p} is not a file")
+    return p
+
+
+def is_still_image(path: str | Path) -> bool:
+    """True for a still image: a name ending in :data:`IMAGE_SUFFIXES`, or content an image reader
+    of OpenCV recognises (a PNG named ``.avi`` is still an image)."""
+    p = Path(path)
+    return p.suffix.lower() in IMAGE_SUFFIXES or (p.is_file() and cv2.haveImageReader(str(p)))
+
+
+def read_still(path: str | Path) -> np.ndarray:
+    """A still image as a BGR frame. Raises FileNotFoundError or ValueError (not decodable)."""
+    p = _existing_file(path, "image file")
+    frame = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if frame is None or frame.size == 0:
+        raise ValueError(f"cannot read image {p} (not an image OpenCV can decode)")
+    return frame
+
+
+def open_video(path: str | Path) -> tuple[cv2.VideoCapture, float, int]:
+    """Open a video file: (capture, fps, frame count). Raises FileNotFoundError or ValueError."""
+    p = _existing_file(path, "video file")
     cap = cv2.VideoCapture(str(p))
     ok, _ = cap.read() if cap.isOpened() else (False, None)
     if not ok:
@@ -91,6 +119,41 @@ class VideoFile:
 
     def close(self) -> None:
         self._cap.release()
+
+
+@dataclass
+class StillImage:
+    """A photograph as a frame source: one frame (time 0), shown at every time (it never ends).
+
+    A still is no video: OpenCV's capture opens a single image but then has no frames to replay
+    (``kagami headpose photo.jpg`` used to say "has no decodable frames")."""
+
+    path: str
+    loop: bool = False  # a still never ends: looping changes nothing (accepted like VideoFile's)
+
+    def __post_init__(self) -> None:
+        self._frame = read_still(self.path)
+        self.fps = 1.0
+        self.frame_count = 1
+        self.ended = False
+
+    def frame_at(self, t: float) -> np.ndarray:
+        """The image, whatever the time."""
+        return self._frame
+
+    def frames(self):  # noqa: ANN201 - generator of (time, frame)
+        """The one frame, at time 0."""
+        yield 0.0, self._frame
+
+    def close(self) -> None:
+        pass
+
+
+def open_frames(path: str | Path, loop: bool = False) -> VideoFile | StillImage:
+    """The frame source of a file: :class:`StillImage` for a still image, else :class:`VideoFile`.
+    Raises FileNotFoundError or ValueError (unreadable) like both."""
+    _existing_file(path, "video or image file")
+    return StillImage(str(path), loop) if is_still_image(path) else VideoFile(str(path), loop)
 
 
 class Camera:
