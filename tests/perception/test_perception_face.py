@@ -219,11 +219,13 @@ def check_operator_wins_and_stays(frames, near_w: float = 71) -> None:
     assert tracker.acquisitions == 1
 
 
-@pytest.mark.parametrize("operator", ["left", "right"])
-def test_two_people_photo_the_nearer_larger_face_is_acquired_and_kept(operator):
+# ("left", 71, 54) is the report: one coarse pass at 320 px found only the face further back
+@pytest.mark.parametrize("operator,near_w,far_w", [("left", 71, 50), ("right", 71, 50), ("left", 71, 54)])
+def test_two_people_photo_the_nearer_larger_face_is_acquired_and_kept(operator, near_w, far_w):
     img = photo("fr_two_people.jpg")
     other = "right" if operator == "left" else "left"
-    check_operator_wins_and_stays(operator_and_background((img, TWO_PEOPLE[operator]), (img, TWO_PEOPLE[other])))
+    frames = operator_and_background((img, TWO_PEOPLE[operator]), (img, TWO_PEOPLE[other]), near_w, far_w)
+    check_operator_wins_and_stays(frames, near_w)
 
 
 @pytest.mark.parametrize("near_w,far_w", [(71, 50), (62, 46), (90, 60), (120, 71)])

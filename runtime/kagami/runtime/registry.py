@@ -43,7 +43,7 @@ class ToolPackage:
 
 SERVICES: tuple[Service, ...] = (
     Service("perception", "kagami.perception", 0, (
-        Command("headpose", "kagami.perception.cli:headpose_main", "offline head pan/tilt of a video file (CSV)"),)),
+        Command("headpose", "kagami.perception.cli:headpose_main", "offline head pan/tilt of a video/image (CSV)"),)),
     Service("speech", "kagami.speech", 1),
     Service("sync", "kagami.sync", 2),
     Service("retarget", "kagami.retarget", 3),

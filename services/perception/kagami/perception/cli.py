@@ -28,7 +28,8 @@ EXIT_USAGE = 2
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="kagami headpose", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("video", metavar="FILE", help="video file (anything OpenCV decodes) or a still image (png, jpg, ...)")
+    p.add_argument("video", metavar="FILE",
+                   help="video file (anything OpenCV decodes) or a still image (png, jpg, ...)")
     p.add_argument("--focal-px", type=float, default=None, help="focal length in pixels [default: frame width]")
     p.add_argument("--pan-sign", type=float, default=1.0, choices=(1.0, -1.0),
                    help="+1: face moving to the image right is pan > 0; -1 for a mirrored camera [default: 1]")
