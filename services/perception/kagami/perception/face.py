@@ -11,7 +11,7 @@ box, frame after frame, for ONE person:
   windows up to twice the cascade's 24 px at a 2-pixel stride and larger ones at 1 pixel, so the
   small band takes a fine scale step (``acquire_fine_scale_factor``) and the large band a coarse
   one (``acquire_scale_factor``). The largest face (the nearest person) is taken. With one coarse
-  step for all sizes, a near operator's 71 px face (in a 640-pixel frame) was often missed while
+  step for all sizes, a near operator's 71 px face (in a 640-pixel frame) could be missed while
   a 50 px face further back was found (see the perception README, "Which face is acquired").
 * Tracking: later frames search only a window around the current box (``roi_margin`` box widths
   on each side) at a few scales near the current size, which is fast and keeps the same person
