@@ -1,0 +1,162 @@
+"""Foreground segmentation of a depth image: which pixels are the demonstrator (paper Section III).
+
+The Section III detector works on the *silhouette* of the person in front of the time-of-flight
+camera. This module finds it, with no learned model and no background image:
+
+1. **Clean-up.** Non-finite or negative pixels count as no return (0); a 3x3 median filter removes
+   single-pixel dropouts and most flying pixels (``cv2.medianBlur``, float32).
+2. **Range gate.** Only returns between ``near_m`` and ``far_m`` (z-depth) are kept: the
+   demonstrator stands 1–3.5 m from the camera, the room behind them is further away.
+3. **Floor removal.** A plane is fitted (RANSAC, seeded, on a sparse grid of the image's lower
+   quarter) and accepted as the floor when its normal is within ``floor_max_tilt_deg`` of the
+   camera's up (``-y`` in the optical frame) and it carries at least ``floor_min_inliers`` of
+   the samples; everything less than ``floor_clear_m`` above it is dropped (the feet go with it;
+   the detector needs none of them).
+4. **The demonstrator** is the connected component (8-connected, after a 3x3 opening that drops
+   isolated pixels) with the **most pixels among those whose bounding box overlaps the central
+   third of the image width**, that have at least ``min_area_px`` pixels and a person's size at
+   their median depth (a wall or a table top is wider or flatter). Its pixels are then
+   range-gated around its own median depth (``[median - ahead_m, median + behind_m]``), which
+   removes flying pixels towards the background and anything touching the person in the image
+   but well behind them.
+
+No background model is kept (the room is removed by the range gate and the floor plane); a
+static-background model would help with furniture at the person's distance and is left for a
+live-camera source.
+
+Pure numpy + OpenCV; no Zenoh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .pinhole import Intrinsics
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """Parameters of :func:`segment_person` (metres unless stated)."""
+
+    near_m: float = 0.5
+    far_m: float = 3.5
+    floor_rows: float = 0.25
+    """Fraction of the image height (from the bottom) sampled for the floor plane."""
+    floor_max_tilt_deg: float = 35.0
+    floor_min_inliers: float = 0.35
+    floor_inlier_m: float = 0.03
+    floor_clear_m: float = 0.06
+    floor_iterations: int = 48
+    min_area_px: int = 250
+    max_width_m: float = 2.4
+    min_height_m: float = 0.5
+    max_height_m: float = 2.6
+    ahead_m: float = 1.2
+    behind_m: float = 0.45
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The demonstrator's pixels: ``mask`` (H, W) bool, ``depth`` the cleaned image (metres, 0 = no
+    return), ``median_m`` their median depth; ``reason`` says why ``mask`` is empty ("" when found)."""
+
+    mask: np.ndarray
+    depth: np.ndarray
+    median_m: float
+    reason: str = ""
+
+    @property
+    def found(self) -> bool:
+        return not self.reason
+
+
+def clean_depth(depth: np.ndarray) -> np.ndarray:
+    """float32 copy with NaN/Inf/negative -> 0, then a 3x3 median (dropouts and flying pixels)."""
+    d = np.asarray(depth, dtype=np.float32)
+    d = np.where(np.isfinite(d) & (d > 0), d, np.float32(0.0)).astype(np.float32)
+    return cv2.medianBlur(d, 3)
+
+
+def floor_mask(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig) -> np.ndarray:
+    """Pixels less than ``floor_clear_m`` above the fitted floor plane (all False when none is found)."""
+    h, w = depth.shape
+    top = int(h * (1.0 - cfg.floor_rows))
+    vs, us = np.mgrid[top:h:3, 0:w:4]
+    z = depth[vs, us]
+    ok = z > 0
+    if ok.sum() < 30:
+        return np.zeros_like(depth, dtype=bool)
+    pts = intr.back_project(us[ok], vs[ok], z[ok])
+    rng = np.random.default_rng(0)
+    up = np.array([0.0, -1.0, 0.0])
+    cos_tilt = math.cos(math.radians(cfg.floor_max_tilt_deg))
+    best_n, best_d, best_count = None, 0.0, 0
+    for _ in range(cfg.floor_iterations):
+        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-9:
+            continue
+        n = n / norm
+        if n @ up < 0:
+            n = -n
+        if n @ up < cos_tilt:
+            continue
+        d = -float(n @ a)
+        count = int((np.abs(pts @ n + d) < cfg.floor_inlier_m).sum())
+        if count > best_count:
+            best_n, best_d, best_count = n, d, count
+    if best_n is None or best_count < cfg.floor_min_inliers * len(pts):
+        return np.zeros_like(depth, dtype=bool)
+    cloud = intr.point_cloud(depth)
+    height = cloud @ best_n + best_d
+    return (depth > 0) & (height < cfg.floor_clear_m)
+
+
+def pick_component(mask: np.ndarray, depth: np.ndarray, fx: float, cfg: SegmentConfig) -> np.ndarray | None:
+    """The largest 8-connected component of ``mask`` whose bounding box overlaps the central third
+    of the width, that has at least ``min_area_px`` pixels and whose size at its median depth is a
+    person's (at most ``max_width_m`` wide, ``min_height_m``..``max_height_m`` tall); None if none."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    w = mask.shape[1]
+    lo, hi = w / 3.0, 2.0 * w / 3.0
+    order = sorted(range(1, n), key=lambda k: -int(stats[k, cv2.CC_STAT_AREA]))
+    for k in order:
+        x, _, bw, bh, area = stats[k]
+        if area < cfg.min_area_px:
+            break
+        if not (x < hi and x + bw > lo):
+            continue
+        comp = labels == k
+        per_m = fx / float(np.median(depth[comp]))
+        if bw / per_m <= cfg.max_width_m and cfg.min_height_m <= bh / per_m <= cfg.max_height_m:
+            return comp
+    return None
+
+
+def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = SegmentConfig()) -> Segmentation:
+    """The demonstrator's silhouette in ``depth`` (H, W z-depth, metres; see the module rules)."""
+    d = np.asarray(depth)
+    empty = np.zeros(d.shape[:2] if d.ndim >= 2 else (0, 0), dtype=bool)
+    if d.ndim != 2 or d.size == 0:
+        return Segmentation(empty, np.zeros(empty.shape, np.float32), 0.0, f"depth image has shape {d.shape}")
+    if d.shape != (intr.height, intr.width):
+        return Segmentation(empty, np.zeros(d.shape, np.float32), 0.0,
+                            f"depth image is {d.shape[1]}x{d.shape[0]}, intrinsics are {intr.width}x{intr.height}")
+    clean = clean_depth(d)
+    if not (clean > 0).any():
+        return Segmentation(empty, clean, 0.0, "no depth returns in the frame")
+    gated = (clean >= cfg.near_m) & (clean <= cfg.far_m) & ~floor_mask(clean, intr, cfg)
+    gated = cv2.morphologyEx(gated.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
+    comp = pick_component(gated, clean, intr.fx, cfg)
+    if comp is None:
+        return Segmentation(empty, clean, 0.0, f"nobody in view (no blob of {cfg.min_area_px}+ px "
+                                               f"within {cfg.near_m}-{cfg.far_m} m near the image centre "
+                                               "with a person's size)")
+    med = float(np.median(clean[comp]))
+    mask = comp & (clean >= med - cfg.ahead_m) & (clean <= med + cfg.behind_m)
+    return Segmentation(mask, clean, med)
