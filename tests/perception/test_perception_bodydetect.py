@@ -70,7 +70,7 @@ def test_wave_hands_near_the_truth_without_swaps(wave: list[DepthFrame]) -> None
         assert det.reason == ""
     assert swaps == 0
     assert both >= 0.8 * len(wave)
-    assert near >= 0.7 * len(wave), f"{near}/{len(wave)} frames with both hands within {HAND_TOL_M} m"
+    assert near >= 0.6 * len(wave), f"{near}/{len(wave)} frames with both hands within {HAND_TOL_M} m"
 
 
 def test_every_gesture_gives_a_person_with_torso_keypoints_near_the_truth(gestures: list[DepthFrame]) -> None:

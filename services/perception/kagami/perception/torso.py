@@ -16,9 +16,9 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
   out sideways makes its side's run too long (over ``max_shoulder_half_m``): that side mirrors
   the other about the neck column; with both arms out the prior ``prior_shoulder_half_m`` is used.
 * **Neck** = the shoulder line's midpoint on the neck column. **Waist** (the pelvis centre):
-  ``crotch_to_waist_m`` above the crotch (the top of the gap between the legs on the midline),
-  within ``waist_below_shoulder_m`` of the shoulder line; without a crotch, the prior
-  ``prior_waist_below_m``.
+  ``crotch_to_waist_m`` above the crotch (the top of the gap between the legs on the midline)
+  when that is within ``waist_below_shoulder_m`` of the shoulder line; else (legs merged in the
+  image, no crotch) the prior ``prior_waist_below_m`` below the shoulders, with low confidence.
 * **3-D.** Each keypoint is back-projected (:meth:`~.pinhole.Intrinsics.back_project`) at the
   median depth of the silhouette around its pixel (surfaces in front of the torso, such as a
   hand, are ignored), pushed ``*_depth_m`` behind the surface: a joint lies inside the body.
@@ -224,5 +224,8 @@ def waist_row(mask: np.ndarray, midline: float, v_s: float, s: float, cfg: Torso
     stop = min(int(v_s + (hi + cfg.crotch_to_waist_m + 0.25) * s), mask.shape[0] - 1)
     for v in range(start, stop):
         if not strip[v] and not strip[v + 1]:
-            return float(np.clip(v - cfg.crotch_to_waist_m * s, v_s + lo * s, v_s + hi * s)), 0.7
+            waist = v - cfg.crotch_to_waist_m * s
+            if v_s + lo * s <= waist <= v_s + hi * s:
+                return float(waist), 0.7
+            break
     return v_s + cfg.prior_waist_below_m * s, 0.4
