@@ -43,10 +43,10 @@ class TorsoConfig:
 
     open_radius_m: float = 0.075
     head_fallback_m: float = 0.20
-    shoulder_min_width_m: float = 0.30
+    shoulder_min_width_m: float = 0.25
     shoulder_scan_m: float = 0.40
     girdle_r_m: float = 0.055
-    min_shoulder_half_m: float = 0.11
+    min_shoulder_half_m: float = 0.08
     max_shoulder_half_m: float = 0.26
     prior_shoulder_half_m: float = 0.19
     crotch_to_waist_m: float = 0.17
