@@ -7,7 +7,8 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
 
 * **Blobs.** ``M`` is opened with a disc of ``open_radius_m``: limbs, hands and the neck (all
   thinner than the disc) vanish, the torso (with the upper legs) and the head stay. The torso blob
-  is the largest piece; the head blob is the piece above it nearest its centre column (if the
+  is the largest piece with every piece of at least a quarter its size (a narrow waist parts chest
+  and pelvis); the head blob is the smaller piece above it nearest its centre column (if the
   head merged with the torso, the blob's top ``head_fallback_m`` is taken, with low confidence).
 * **Shoulder line.** From the head blob's bottom, rows of ``M`` are scanned downwards following the
   run of pixels through the neck; the first row whose run is at least ``shoulder_min_width_m``
@@ -117,20 +118,23 @@ def surface_depth(seg_depth: np.ndarray, mask: np.ndarray, u: float, v: float, h
     return float(np.median(z)) if z.size else torso_z
 
 
-def blobs(mask: np.ndarray, radius_px: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """(torso blob, head blob or None, opened image) of the silhouette opened with a disc."""
+def blobs(mask: np.ndarray, radius_px: int, big_fraction: float = 0.25) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(torso blob, head blob or None, opened image) of the silhouette opened with a disc; the
+    torso is every piece of at least ``big_fraction`` of the largest (a narrow waist can part the
+    chest from the pelvis and legs)."""
     opened = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, disc(radius_px))
     n, labels, stats, cents = cv2.connectedComponentsWithStats(opened, connectivity=8)
     if n <= 1:
         return np.zeros_like(mask), None, opened.astype(bool)
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    torso = labels == k
-    top = stats[k, cv2.CC_STAT_TOP]
-    cu = cents[k][0]
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    big = [1 + int(j) for j in np.flatnonzero(areas >= big_fraction * areas.max())]
+    torso = np.isin(labels, big)
+    top = min(int(stats[k, cv2.CC_STAT_TOP]) for k in big)
+    cu = float(np.nonzero(torso)[1].mean())
     min_area = 0.5 * np.pi * radius_px ** 2
     best, best_du = None, np.inf
     for j in range(1, n):
-        if j == k or stats[j, cv2.CC_STAT_AREA] < min_area:
+        if j in big or stats[j, cv2.CC_STAT_AREA] < min_area:
             continue
         bottom = stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT]
         du = abs(cents[j][0] - cu)
