@@ -49,6 +49,9 @@ class ArmConfig:
     girdle_r_m: float = 0.055
     midline_band_m: float = 0.10
     girdle_inset_m: float = 0.05
+    max_below_m: float = 0.72
+    """No arm reaches lower than this below the shoulder line (a hanging hand's end is about 0.66 m
+    below it; the knees about 0.9 m): the legs below are no limb piece."""
     chain_gap_m: float = 0.10
     chain_max: int = 2
     ahead_m: float = 0.05
@@ -132,7 +135,8 @@ def lift_pixels(pix: np.ndarray, depth: np.ndarray, intr: Intrinsics, behind: fl
 def limb_pieces(mask: np.ndarray, torso: Torso, cfg: ArmConfig) -> tuple[int, np.ndarray]:
     """Connected pieces of the silhouette outside the dilated torso and head blobs, outside a band
     of ``midline_band_m`` about the midline and outside the strip above the shoulders between them
-    (the neck and the shoulders' tops, which would join the two arms): (count, labels)."""
+    (the neck and the shoulders' tops, which would join the two arms), and above ``max_below_m``
+    under the shoulders (the legs): (count, labels)."""
     m = cfg.core_margin_px
     grown = cv2.dilate(torso.core.astype(np.uint8), np.ones((2 * m + 1, 2 * m + 1), np.uint8)).astype(bool)
     rest = mask & ~grown
@@ -144,6 +148,7 @@ def limb_pieces(mask: np.ndarray, torso: Torso, cfg: ArmConfig) -> tuple[int, np
     u0, u1 = int(np.floor(ul + inset)), int(np.ceil(ur - inset)) + 1
     if u1 > u0 and v_top > 0:
         rest[:v_top, max(u0, 0):max(u1, 0)] = False
+    rest[max(int(vl + cfg.max_below_m * torso.scale), 0):, :] = False
     n, labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
     return n, labels
 
