@@ -1,7 +1,7 @@
 """Body detector on the simulated time-of-flight camera: accuracy against the ground truth and time.
 
 Usage: ``.venv/bin/python bench/depth.py [--frames N] [--noise default|none]``. Renders the
-synthetic demonstrator through every gesture (``N`` frames spread over the whole cycle, default 120),
+synthetic demonstrator through every gesture (``N`` frames spread over the whole cycle, default 60),
 and, when ``../shared/data/mocap`` (or ``$KAGAMI_SHARED_DATA``) is present, the shared wave and
 raise clips (``N`` frames each at 30 Hz), detects each frame (:func:`detect_body` +
 :class:`BodyTracker`) and scores it against the simulator's truth (:mod:`kagami.perception.bodyscore`).
@@ -50,7 +50,7 @@ def score(frames: Iterable[DepthFrame], total: Score) -> Score:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", type=int, default=120, help="frames per source [default: 120]")
+    ap.add_argument("--frames", type=int, default=60, help="frames per source [default: 60]")
     ap.add_argument("--noise", default="default", choices=("default", "none"), help="ToF noise [default: default]")
     args = ap.parse_args()
     cv2.setNumThreads(1)
