@@ -49,6 +49,10 @@ TOPICS: tuple[Topic, ...] = (
     Topic("sensor/depth/truth", m.BodyKeypoints, "the simulated depth camera (`kagami depth sim`)",
           "detector scoring, tests", "with each simulated frame",
           "Ground-truth keypoints of each simulated depth frame, in its camera frame (same header seq)."),
+    Topic("perception/depth/keypoints", m.BodyKeypoints, "perception (body detector)", "console (depth view), scoring",
+          "with each detected depth frame",
+          "The detector's keypoints of one depth frame in its camera frame (optical: x right, y down, z forward; "
+          "NaN-free, confidence 0 where not found); header.origin is the frame's header."),
     Topic("human/keypoints", m.BodyKeypoints, "perception, any external tool", "sync, console", "~14 Hz",
           "Human body keypoints (paper Sec. III)."),
     Topic("human/head", m.HeadPose, "perception", "sync, console", "~20 Hz",
