@@ -24,6 +24,7 @@ _EXAMPLES = {
     m.BodyKeypoints: lambda: m.BodyKeypoints(
         header=_H, names=["head", "right_wrist"], points=[[0.0, 0.0, 1.7], [0.3, -0.2, 1.1]], confidence=[0.9, 0.8]),
     m.HeadPose: lambda: m.HeadPose(header=_H, pan=0.1, tilt=-0.05),
+    m.AudioChunk: lambda: m.AudioChunk(header=_H, sample_rate=16000, start_sample=0, samples=bytes(640)),
     m.Utterance: lambda: m.Utterance(header=_H, text="move right hand forward 5 cm"),
     m.SpeechCommand: lambda: m.SpeechCommand(
         header=_H, text="move right hand forward 5 cm",

@@ -57,6 +57,10 @@ TOPICS: tuple[Topic, ...] = (
           "Human body keypoints (paper Sec. III)."),
     Topic("human/head", m.HeadPose, "perception", "sync, console", "~20 Hz",
           "Operator head pan/tilt from the face tracker (Sec. VI)."),
+    Topic("speech/audio", m.AudioChunk, "`kagami listen` (microphone), `kagami listen --wav`, any tool", "speech",
+          "~20-50 chunks/s while listening",
+          "Operator audio for the recognizer: 16 kHz mono PCM int16 chunks, binary encoding (Sec. V); a stream "
+          "whose chunks leave a gap (start_sample) restarts its utterance."),
     Topic("speech/utterance", m.Utterance, "console, `kagami say`, any tool", "speech", "on demand",
           "Operator text to parse.", delivery="command"),
     Topic("speech/command", m.SpeechCommand, "speech", "sync (nudges), console (parse shown)", "per utterance",

@@ -235,6 +235,57 @@ class Utterance(Message, frozen=True, forbid_unknown_fields=True):
     operator: Name = "operator"
 
 
+AUDIO_SAMPLE_RATE = 16000
+"""The one sample rate of ``AudioChunk`` (Hz): what the recognizer's acoustic model was trained on."""
+MAX_AUDIO_CHUNK_SAMPLES = 16000
+"""Longest audio chunk, samples (1 s at 16 kHz); sources send 20-100 ms chunks."""
+
+
+class AudioChunk(Message, frozen=True, forbid_unknown_fields=True):
+    """A run of operator audio for the speech recognizer (paper Section V: the operator speaks).
+
+    ``samples`` holds mono PCM, signed 16-bit little-endian, at ``sample_rate`` (16000 Hz only: a
+    chunk at another rate is rejected rather than resampled), 1..``MAX_AUDIO_CHUNK_SAMPLES``
+    samples; its length must be even (whole samples). ``stream`` names one continuous recording
+    (a microphone session, a file): ``start_sample`` is the index of the chunk's first sample in it,
+    so a receiver sees gaps and reordering; ``end`` marks the stream's last chunk (a file is over, the
+    microphone closed). ``samples`` is the message's blob: it travels only in the binary encoding.
+    """
+
+    BLOB: ClassVar[str | None] = "samples"
+    sample_rate: Annotated[int, Meta(ge=1, le=192000, description="samples per second; must be 16000")]
+    start_sample: Annotated[int, Meta(ge=0, description="index of the first sample in the stream")]
+    samples: Annotated[bytes, Meta(description="mono PCM int16 little-endian (the blob)")]
+    stream: Name = "microphone"
+    end: bool = False
+
+    def __post_init__(self) -> None:
+        if self.sample_rate != AUDIO_SAMPLE_RATE:
+            raise ValueError(f"sample_rate {self.sample_rate} Hz: audio chunks are {AUDIO_SAMPLE_RATE} Hz mono "
+                             "int16 (resample at the source)")
+        n = len(self.samples)
+        if n % 2:
+            raise ValueError(f"samples holds {n} bytes, not a whole number of int16 samples")
+        if not (2 <= n <= 2 * MAX_AUDIO_CHUNK_SAMPLES) and not (n == 0 and self.end):
+            raise ValueError(f"a chunk holds 1..{MAX_AUDIO_CHUNK_SAMPLES} samples (an end-of-stream chunk may "
+                             f"be empty), got {n // 2}")
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.samples) // 2
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.sample_rate
+
+    def blob_summary(self) -> dict[str, object]:
+        px.require_little_endian_host()
+        view = memoryview(self.samples).cast("h")
+        peak = max((abs(v) for v in view), default=0)
+        return {"bytes": len(self.samples), "samples": self.n_samples, "seconds": round(self.duration_s, 4),
+                "peak": peak}
+
+
 # ---------------------------------------------------------------- speech commands
 
 class HandCommandSpec(Struct, frozen=True, forbid_unknown_fields=True, tag="hand", tag_field="kind"):
@@ -286,9 +337,19 @@ CommandSpec = Union[HandCommandSpec, NudgeSpec, StopSpec, ResumeSpec, EStopSpec,
 class SpeechCommand(Message, frozen=True, forbid_unknown_fields=True):
     """The parse of one utterance: what it will do (``describe``) or why it was rejected."""
 
+    VERSION: ClassVar[int] = 2
+    """2: ``spoken`` and ``confidence`` added (version-1 readers reject them as unknown fields)."""
+
     text: Annotated[str, Meta(max_length=500)]
     command: CommandSpec
     describe: Annotated[str, Meta(max_length=500)] = ""
+    spoken: bool = False
+    """True when ``text`` came from the speech recognizer (audio on ``speech/audio``), False when typed."""
+    confidence: Annotated[float, Meta(ge=0.0, le=1.0)] = 1.0
+    """The recognizer's confidence in ``text`` (1.0 for typed text)."""
+
+    def __post_init__(self) -> None:
+        _finite("confidence", self.confidence)
 
 
 class ServoCommand(Message, frozen=True, forbid_unknown_fields=True):
@@ -542,7 +603,7 @@ class ServiceHealth(Message, frozen=True, forbid_unknown_fields=True):
 
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (
-    DepthImage, BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
+    DepthImage, BodyKeypoints, HeadPose, AudioChunk, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
     JointReference, JointCommand, JointState, ServoStatus, RetargetStatus, ExternalWrench,
     ContactReport, SourceControl, ServiceHealth,
 )
@@ -554,4 +615,5 @@ __all__ = [t.__name__ for t in MESSAGE_TYPES] + [
     "Header", "Trace", "Message", "MESSAGE_TYPES", "BY_NAME", "HUMAN_KEYPOINTS", "DescriptorTarget", "NudgeOffset",
     "LoopStats", "Contact", "ObjectPose", "CommandSpec", "HandCommandSpec", "NudgeSpec", "StopSpec",
     "ResumeSpec", "EStopSpec", "ResetSpec", "RejectionSpec", "DepthEncoding", "MAX_IMAGE_SIDE", "msgspec",
+    "AUDIO_SAMPLE_RATE", "MAX_AUDIO_CHUNK_SAMPLES",
 ]
