@@ -46,7 +46,9 @@ SERVICES: tuple[Service, ...] = (
         Command("headpose", "kagami.perception.cli:headpose_main", "offline head pan/tilt of a video/image (CSV)"),
         Command("depth", "kagami.perception.depthtool:main",
                 "depth-camera tools (sim: publish a simulated time-of-flight camera)"),)),
-    Service("speech", "kagami.speech", 1),
+    Service("speech", "kagami.speech", 1, (
+        Command("hear", "kagami.speech.cli:hear_main", "recognize the spoken commands of a WAV file (offline)"),
+        Command("listen", "kagami.speech.cli:listen_main", "send microphone (or WAV file) audio to speech/audio"),)),
     Service("sync", "kagami.sync", 2),
     Service("retarget", "kagami.retarget", 3),
     Service("servo", "kagami.servo", 4, (
