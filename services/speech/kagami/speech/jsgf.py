@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from .grammar import Element, Grammar, Pattern
+from .tokens import drop_phrases, tokenize
 
 Speakable = Callable[[str], bool]
 """Whether the recognizer can pronounce a word."""
@@ -164,3 +165,33 @@ def generate(g: Grammar, speakable: Speakable) -> Jsgf:
     lines = ["#JSGF V1.0;", "", "grammar kagami;", "", f"public <{TOP_RULE}> = {top};", ""]
     lines += [f"<{name}> = {body};" for name, body in b.rules.items()]
     return Jsgf("\n".join(lines) + "\n", frozenset(b.words), tuple(dict.fromkeys(b.left_out)))
+
+
+def _number_words(token: str, g: Grammar) -> list[str]:
+    """Digits as the grammar's number words ("25" -> twenty five, "2.5" -> two point five)."""
+    w = g.numbers
+    word_of = {int(v): k for k, v in reversed(list(w.units.items())) if k not in ("a", "an", "oh")}
+    tens_of = {int(v): k for k, v in w.tens.items()}
+    whole, _, frac = token.partition(".")
+    n = int(whole)
+
+    def below_hundred(x: int) -> list[str]:
+        if x in word_of:
+            return [word_of[x]]
+        return [tens_of[x - x % 10]] + ([word_of[x % 10]] if x % 10 else [])
+
+    if n >= 1000:
+        raise ValueError(f"{token}: numbers of the grammar go up to 999")
+    out = below_hundred(n) if n < 100 else [word_of[n // 100], w.hundred] + (below_hundred(n % 100) if n % 100 else [])
+    if frac:
+        out += [w.point] + [word_of[int(d)] for d in frac]
+    return out
+
+
+def spoken_form(text: str, g: Grammar) -> str:
+    """How a typed phrasing is said: digits as number words, filler words dropped ("move the left
+    hand up 5 cm, please" -> "move the left hand up five cm")."""
+    out: list[str] = []
+    for t in drop_phrases(tokenize(text), g.fillers):
+        out += _number_words(t, g) if t[0].isdigit() else [t]
+    return " ".join(out)

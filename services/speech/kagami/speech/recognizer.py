@@ -106,6 +106,10 @@ class Recognizer:
         self._cpu = 0.0
         self.active = False
 
+    def accepts(self, words: str) -> bool:
+        """True when the grammar search can produce exactly ``words`` (space-separated)."""
+        return bool(self._grammar.get_fsg().accept(words))
+
     def start(self, frames: tuple[bytes, ...] = ()) -> None:
         t = time.thread_time()
         if self.active:
