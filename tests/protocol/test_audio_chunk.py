@@ -77,5 +77,5 @@ def test_speech_command_v2_defaults_keep_typed_commands_as_before() -> None:
     assert p.schema_id(p.SpeechCommand) == "kagami.SpeechCommand/2"
     spoken = p.SpeechCommand(header=H, text="stop", command=p.StopSpec(), spoken=True, confidence=0.8)
     assert p.decode(p.encode(spoken), p.SpeechCommand).confidence == 0.8
-    with pytest.raises(ValueError):
-        p.SpeechCommand(header=H, text="stop", command=p.StopSpec(), confidence=1.5)
+    with pytest.raises(p.DecodeError, match="<= 1.0"):
+        p.decode(p.encode(spoken).replace(b'"confidence":0.8', b'"confidence":1.5'), p.SpeechCommand)
