@@ -40,7 +40,9 @@ hanging gripper touches the thigh now and then (sim/contacts: leg_left_3_link ag
 gripper_left_motor_single_link); ``point`` and ``reach_forward`` lean the torso to within 2-13 mrad
 of its pitch stop, which a loaded machine's tracking error reaches."""
 PUSH_N = np.array([40.0, 0.0, 0.0])  # forward on the raised left hand: a person pushing the arm away
-PUSH_S = 0.5
+PUSH_S = 0.8
+"""Long enough that the arm floats for most of the push even when a loaded machine detects it late
+(0.5 s once gave 248 mm floating against 187 mm of tracking deflection: detected late in the push)."""
 QUIET_S = 5.0
 DETECT_BOUND_S = 1.0
 """Push sent → servo floating. Observer time constant 1/K_O = 25 ms, 3-sample debounce (15 ms),
@@ -171,7 +173,7 @@ def test_compliant_hybrid_control(bus, start_service):
     assert detect_s < DETECT_BOUND_S, f"floating {detect_s * 1000:.0f} ms after the push"
 
     # --- the arm yields: much further than the servo's tracking stiffness would allow
-    time.sleep(1.2)
+    time.sleep(PUSH_S + 0.7)
     applied = [c for c in truth.messages if c.header.stamp_ns >= t_push and HAND in c.applied]
     assert applied, "the sim never reported the push as applied"
     peak = max(float(np.linalg.norm(arm.hand(arm.q(m)) - hand0)) for m in states.messages[n_states:])
