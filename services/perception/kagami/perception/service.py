@@ -5,8 +5,16 @@ Subscribes ``perception/control`` (SourceControl) so the console can choose the 
 demonstrator or a BVH clip and start/stop the body stream. Body and head sources are chosen
 independently:
 
-  --body synthetic | bvh:FILE | none
+  --body synthetic | bvh:FILE | none | depth | depth:sim:CLIP.bvh | depth:sim:synthetic[:G]
+         | depth:rec:DIR | depth:realsense
   --head synthetic | video:FILE | camera:INDEX | none
+
+``--body depth`` detects the body in the depth frames on ``sensor/depth`` (any camera, any
+program); with ``depth:sim:…``, ``depth:rec:…`` or ``depth:realsense`` the service runs that camera
+itself in a thread, publishes its frames on ``sensor/depth`` and detects them (paper Section III).
+Detection runs in its own loop at ``--body-rate-hz`` on the newest frame (older ones are dropped
+and counted) and publishes ``human/keypoints`` (human frame) and ``perception/depth/keypoints``
+(the camera's optical frame).
 
 Positional words are a shorthand: ``bvh FILE`` sets the body source, ``video FILE`` and
 ``camera INDEX`` the head source, ``synthetic`` both (e.g. ``python -m kagami.perception bvh
@@ -15,6 +23,7 @@ clip.bvh --fps 60``).
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -22,10 +31,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from kagami.protocol import BodyKeypoints, HeadPose, SourceControl
+from kagami.protocol import BodyKeypoints, DepthImage, HeadPose, SourceControl
 from kagami.runtime import EXIT_USAGE, Node, nest, opt, run_service
 
 from . import bvh
+from .depthbody import DepthBodyStream, DepthMount, LatestFrame
+from .depthsources import CameraFrame, FrameSource, SourceUnavailable, open_source, parse_depth_spec
 from .face import TrackerConfig
 from .headpose import AngleConfig
 from .headsource import make_head_source
@@ -37,7 +48,8 @@ _DEV_CLIP_DIR = Path(__file__).resolve().parents[4].parent / "shared" / "data" /
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    body: str = opt("synthetic", "body source: synthetic | bvh:FILE | none")
+    body: str = opt("synthetic", "body source: synthetic | bvh:FILE | none | depth | depth:sim:CLIP.bvh | "
+                                 "depth:sim:synthetic[:G] | depth:rec:DIR | depth:realsense")
     head: str = opt("synthetic", "head source: synthetic | video:FILE | camera:INDEX | none")
     body_rate_hz: float = opt(14.0, "BodyKeypoints rate (paper: about 14 Hz)")
     head_rate_hz: float = opt(20.0, "HeadPose rate (paper: about 20 Hz)")
@@ -60,6 +72,8 @@ class PerceptionConfig:
     face_lose_frames: int = opt(TrackerConfig.lose_frames, "frames without a face before the tracked person is "
                                                            "forgotten")
     control_max_age_s: float = opt(5.0, "ignore SourceControl requests older than this (wall clock; 0: never)")
+    depth: DepthMount = nest(DepthMount)
+    """The depth body stream (``--body depth…``): camera pose, stale-frame age, built-in simulated camera."""
 
 
 def _clip_dir(cfg: PerceptionConfig) -> str:
@@ -89,7 +103,12 @@ class PerceptionService:
             source = synthetic_body(cfg.gesture)
         else:
             source = None
-        self.player = BodyPlayer(source, cfg.sensor, running=cfg.autostart)
+        self.player = BodyPlayer(source, cfg.sensor, running=cfg.autostart and body_spec.kind != "depth")
+        self.depth: DepthBodyStream | None = None
+        self.camera: FrameSource | None = None
+        self._camera_thread: threading.Thread | None = None
+        if body_spec.kind == "depth":
+            self._setup_depth(body_spec.arg)
         self.head = make_head_source(head_spec, angles=cfg.angles,
                                      tracker_config=self._tracker_config(head_spec.kind), loop=cfg.loop)
         self._head_t0: float | None = None
@@ -103,14 +122,85 @@ class PerceptionService:
         self.head_pub = node.publisher("human/head", HeadPose)
         node.subscribe("perception/control", SourceControl, self.on_control)
         node.add_counters(self.counters)
-        node.rate_loop(cfg.body_rate_hz, self.body_tick, name="body")
+        node.rate_loop(cfg.body_rate_hz, self.depth_tick if self.depth else self.body_tick, name="body")
         if self.head is not None:
             node.rate_loop(cfg.head_rate_hz, self.head_tick, name="head")
         self._status()
-        node.log.info(f"body {self.player.source_name} at {cfg.body_rate_hz:g} Hz"
+        if self._camera_thread is not None:
+            self._camera_thread.start()
+        node.log.info(f"body {self.depth_name if self.depth else self.player.source_name} at {cfg.body_rate_hz:g} Hz"
                       f"{'' if self.player.running else ' (waiting for start)'}, head "
                       f"{self.head.name if self.head else 'none'} at {cfg.head_rate_hz:g} Hz; "
                       f"clips from {self.clip_dir or '(none)'}")
+
+    # -------------------------------------------------------------- depth body stream
+    def _setup_depth(self, arg: str) -> None:
+        """``--body depth[:ARG]``: the detector's stream, its publishers and its frames' way in (a
+        built-in camera's thread is started at the end of set-up)."""
+        cfg, node = self.cfg, self.node
+        spec = parse_depth_spec(arg)
+        if spec.kind == "sim":
+            os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is first imported: headless rendering
+        try:
+            self.camera = open_source(spec, rate_hz=cfg.depth.depth_sim_rate_hz, fps=cfg.fps,
+                                      noise=cfg.depth.depth_noise, seed=cfg.sensor.seed, loop=cfg.loop)
+        except SourceUnavailable as exc:
+            raise ValueError(str(exc)) from None
+        self.depth_name = str(spec)
+        self.depth = DepthBodyStream(cfg.depth)
+        self.inbox = LatestFrame()
+        self.depth_keypoints = node.publisher("perception/depth/keypoints", BodyKeypoints)
+        self.depth_source_errors = 0
+        if self.camera is None:
+            node.subscribe("sensor/depth", DepthImage, self.inbox.put)
+            return
+        self.images = node.publisher("sensor/depth", DepthImage)
+        self.truths = node.publisher("sensor/depth/truth", BodyKeypoints)
+        self._camera_thread = threading.Thread(target=self._run_camera, name="depth-camera", daemon=True)
+
+    def _run_camera(self) -> None:
+        try:
+            self.camera.run(self.node.stop, self.on_camera_frame)  # type: ignore[union-attr]
+            if not self.node.stop.is_set():
+                self.depth.reason = f"{self.depth_name} ended"  # type: ignore[union-attr]
+        except Exception as exc:  # noqa: BLE001 - a failing camera must not kill the service
+            self.depth_source_errors += 1
+            self.depth.reason = f"{self.depth_name} failed: {exc}"  # type: ignore[union-attr]
+            self.node.log.error(self.depth.reason, exc_info=True)  # type: ignore[union-attr]
+        self._status()
+
+    def on_camera_frame(self, frame: CameraFrame) -> None:
+        """A built-in camera's frame: on the bus (``sensor/depth``, truth beside it) and to the detector."""
+        k = frame.intrinsics
+        header = self.images.header()
+        image = DepthImage.from_array(header, frame.pixels, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy)
+        self.images.put(image)
+        if frame.truth_cam is not None:
+            self.truths.put(BodyKeypoints(header=header, names=list(bvh.DESCRIPTORS),
+                                          points=frame.truth_cam.tolist(), confidence=[1.0] * len(bvh.DESCRIPTORS),
+                                          frame=image.frame))
+        self.inbox.put(image)
+
+    def depth_tick(self, _now_ns: int) -> None:
+        """Detect the newest depth frame (if one came since the last tick) and publish its keypoints."""
+        msg = self.inbox.take()
+        if msg is None or self.depth is None:
+            return
+        before = self.depth.reason
+        out = self.depth.process(msg, time.time_ns(), time.thread_time)
+        if self.depth.reason != before:
+            if self.depth.reason:
+                self.node.log.info(f"depth: {self.depth.reason}")
+            self._status()
+        if out is None:
+            return
+        origin = msg.header.trace()
+        names, conf = list(out.names), out.confidence.tolist()
+        self.depth_keypoints.put(BodyKeypoints(header=self.depth_keypoints.header(origin), names=names,
+                                               points=out.camera.tolist(), confidence=conf, frame=msg.frame))
+        self.keypoints.put(BodyKeypoints(header=self.keypoints.header(origin), names=names,
+                                         points=out.human.tolist(), confidence=conf))
+        self.counts["body_frames"] += 1
 
     def _tracker_config(self, kind: str) -> TrackerConfig | None:
         if kind not in ("video", "camera"):
@@ -124,6 +214,11 @@ class PerceptionService:
         out["sensor_frames_dropped"] = self.player.sensor.frames_dropped
         out["sensor_points_dropped"] = self.player.sensor.points_dropped
         out["source_switches"] = self.player.switches
+        if self.depth is not None:
+            out.update(self.depth.counts)
+            out["depth_frames_received"] = self.inbox.received
+            out["depth_frames_dropped"] = self.inbox.dropped
+            out["depth_source_errors"] = self.depth_source_errors
         tracker = getattr(self.head, "tracker", None)
         if tracker is not None:
             out["face_acquisitions"] = tracker.acquisitions
@@ -133,11 +228,14 @@ class PerceptionService:
         parts = [f"body {self.player.source_name} {'playing' if self.player.running else 'stopped'}"]
         if self.player.finished:
             parts[0] = f"body {self.player.source_name} finished"
+        if self.depth is not None:
+            parts[0] = f"body {self.depth_name}: {self.depth.reason or 'person detected'}"
         if self.head is not None:
             parts.append(f"head {self.head.name} " + ("ended" if self._head_done else
                                                       "tracked" if self._head_tracked is not False else "face lost"))
         self.node.message = "; ".join(parts)[:500]
-        self.node.state = "degraded" if (self._head_tracked is False or self._head_done) else "ok"
+        lost = self.depth is not None and bool(self.depth.reason)
+        self.node.state = "degraded" if (self._head_tracked is False or self._head_done or lost) else "ok"
 
     # -------------------------------------------------------------- body stream
     def body_tick(self, now_ns: int) -> None:
@@ -193,6 +291,8 @@ class PerceptionService:
             if last is not None and h.seq <= last:
                 return self._reject("control_stale", f"out of order (seq {h.seq} after {last})")
             self._last_control[h.source] = h.seq
+            if self.depth is not None:
+                return self._reject("control_rejected", f"the body comes from {self.depth_name} (--body)")
             if msg.action == "stop":
                 self.player.stop()
                 self.node.log.info("body stream stopped by request")
@@ -223,6 +323,8 @@ class PerceptionService:
         """Release the camera or video once the loops using it have stopped (stop is already set)."""
         for loop in self.node.loops:
             loop.join(timeout=2.0)
+        if self._camera_thread is not None:
+            self._camera_thread.join(timeout=5.0)
         if self.head is not None:
             self.head.close()
 

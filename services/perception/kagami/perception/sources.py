@@ -2,7 +2,7 @@
 
 Source specifications (command line ``--body SPEC`` and ``--head SPEC``)::
 
-    body:  synthetic | bvh:FILE | none
+    body:  synthetic | bvh:FILE | depth[:SPEC] | none     (depth specs: :mod:`.depthsources`)
     head:  synthetic | video:FILE | camera:INDEX | none
 
 ``parse_source`` turns a spec into a :class:`SourceSpec` (a clear ValueError otherwise). Body
@@ -25,10 +25,11 @@ from typing import Literal, Protocol
 import numpy as np
 
 from . import bvh
+from .depthsources import parse_depth_spec
 from .sensor import Reading, SensorModel, SensorParams
 from .synthetic import GESTURES, Demonstrator
 
-BODY_KINDS: tuple[str, ...] = ("synthetic", "bvh", "none")
+BODY_KINDS: tuple[str, ...] = ("synthetic", "bvh", "depth", "none")
 HEAD_KINDS: tuple[str, ...] = ("synthetic", "video", "camera", "none")
 _NEEDS_ARG = {"bvh": "FILE", "video": "FILE", "camera": "INDEX"}
 
@@ -50,6 +51,9 @@ def parse_source(text: str, role: Literal["body", "head"]) -> SourceSpec:
     usage = " | ".join(f"{k}:{_NEEDS_ARG[k]}" if k in _NEEDS_ARG else k for k in kinds)
     if kind not in kinds:
         raise ValueError(f"unknown {role} source {text!r}; use {usage}")
+    if kind == "depth":
+        parse_depth_spec(arg.strip())  # ValueError naming the depth specs
+        return SourceSpec(kind, arg.strip())
     if kind in _NEEDS_ARG and not arg:
         raise ValueError(f"{role} source {kind} needs an argument: {kind}:{_NEEDS_ARG[kind]}")
     if kind not in _NEEDS_ARG and arg:
