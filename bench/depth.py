@@ -4,7 +4,8 @@ Usage: ``.venv/bin/python bench/depth.py [--frames N] [--noise default|none]``. 
 synthetic demonstrator through every gesture (``N`` frames spread over the whole cycle, default 60),
 and, when ``../shared/data/mocap`` (or ``$KAGAMI_SHARED_DATA``) is present, the shared wave and
 raise clips (``N`` frames each at 30 Hz), detects each frame (:func:`detect_body` +
-:class:`BodyTracker`) and scores it against the simulator's truth (:mod:`kagami.perception.bodyscore`).
+:class:`BodyTracker`) and scores it against the simulator's truth (:func:`kagami.perception.depthscore.score_frames`,
+the function ``kagami depth score`` uses).
 Detection time is the measuring thread's CPU time (``time.thread_time``, OpenCV limited to one
 thread): one core, not distorted by a loaded machine.
 
@@ -18,34 +19,20 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
-from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from kagami.perception.bodydetect import detect_body
 from kagami.perception.bodyscore import Score
-from kagami.perception.bodytrack import BodyTracker
-from kagami.perception.depthsim import DepthFrame, render_clip, render_synthetic
+from kagami.perception.depthscore import accuracy_fields, detect_p50, score_frames
+from kagami.perception.depthsim import render_clip, render_synthetic
 from kagami.perception.synthetic import GESTURES, Demonstrator
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("KAGAMI_SHARED_DATA", REPO.parent / "shared" / "data"))
 CLIPS = (("cmu/141_16_wave_hello.bvh", 60.0), ("bandai_namco/dataset-2_wave-right-hand_normal_001.bvh", None),
          ("bandai_namco/dataset-2_raise-up-right-hand_normal_001.bvh", None))
-
-
-def score(frames: Iterable[DepthFrame], total: Score) -> Score:
-    mine, tracker = Score(), BodyTracker()
-    for f in frames:
-        c0 = time.thread_time()
-        det = tracker.update(detect_body(f.depth, f.intrinsics), f.t)
-        ms = (time.thread_time() - c0) * 1e3
-        for s in (mine, total):
-            s.add(det, f.keypoints_cam, ms)
-    return mine
 
 
 def main() -> None:
@@ -56,23 +43,20 @@ def main() -> None:
     cv2.setNumThreads(1)
     total = Score()
     cycle = Demonstrator().hold_s * len(GESTURES)
-    s = score(render_synthetic(cycle, noise=args.noise, rate_hz=args.frames / cycle), total)
+    s = score_frames(render_synthetic(cycle, noise=args.noise, rate_hz=args.frames / cycle), total).score
     print(f"synthetic (all gestures): {s.line()}")
     for rel, fps in CLIPS:
         path = DATA / "mocap" / rel
         if not path.is_file():
             print(f"{rel}: absent, skipped")
             continue
-        s = score(render_clip(path, fps=fps, noise=args.noise, n=args.frames), total)
+        s = score_frames(render_clip(path, fps=fps, noise=args.noise, n=args.frames), total).score
         print(f"{Path(rel).name}: {s.line()}")
     ms = total.detect_ms
-    p50 = float(np.percentile(ms, 50))
+    p50 = detect_p50(total)
     print(f"detect (CPU, one thread): p50 {p50:.2f} ms, p90 {np.percentile(ms, 90):.2f} ms, "
           f"p99 {np.percentile(ms, 99):.2f} ms over {len(ms)} frames")
-    print(f"BENCH depth detect_ms_p50={p50:.2f} fps={1e3 / p50:.1f} hand_err_mm_p50={total.pct('hand', 50):.0f} "
-          f"hand_err_mm_p95={total.pct('hand', 95):.0f} elbow_err_mm_p50={total.pct('elbow', 50):.0f} "
-          f"shoulder_err_mm_p50={total.pct('shoulder', 50):.0f} detected_pct={total.detected_pct:.1f} "
-          f"swaps={total.swaps}")
+    print(f"BENCH depth detect_ms_p50={p50:.2f} fps={1e3 / p50:.1f} {accuracy_fields(total)}")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from kagami.cli.up import Child, Supervisor, service_command
+from kagami.cli.up import Child, Supervisor, service_command, stack_children
 from support.harness import free_port
 
 
@@ -42,6 +42,14 @@ def test_service_command_is_an_isolated_mesh() -> None:
     assert cmd[cmd.index("--listen") + 1] == "tcp/127.0.0.1:20002"
     connect = cmd[cmd.index("--connect") + 1].split(",")
     assert "tcp/127.0.0.1:20002" not in connect and "tcp/127.0.0.1:20000" in connect
+
+
+def test_body_spec_goes_to_perception_only() -> None:
+    children = stack_children(["perception", "sync"], 20000, ["--robot", "g1"], body="depth:sim:synthetic:wave")
+    perception, sync = (c.cmd for c in children)
+    assert perception[perception.index("--body") + 1] == "depth:sim:synthetic:wave"
+    assert perception[perception.index("--robot") + 1] == "g1" and "--body" not in sync
+    assert "--body" not in stack_children(["perception"], 20000, [])[0].cmd
 
 
 def test_up_stops_cleanly_on_sigint() -> None:

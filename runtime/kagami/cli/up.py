@@ -3,7 +3,9 @@
 Zenoh runs peer-to-peer on loopback with no router and no multicast: each service listens on its
 own port (7447 + its port index in kagami.runtime.registry) and connects to the others. A crashed
 service is restarted with exponential backoff; one that exits 2 (bad configuration) is not.
-Ctrl-C (or SIGTERM) stops every service cleanly.
+Ctrl-C (or SIGTERM) stops every service cleanly. ``--body SPEC`` is passed to perception (e.g.
+``--body depth:sim:CLIP.bvh``: perception runs the simulated depth camera and the body detector,
+so the stack shows camera → detector → sync → retarget → servo → sim).
 """
 
 from __future__ import annotations
@@ -64,6 +66,12 @@ def service_command(name: str, base_port: int, extra: Sequence[str]) -> list[str
     """Command line of one stack service: its own loopback port, connected to all the others."""
     return [sys.executable, "-m", service(name).module, "--listen", local_endpoint(name, base_port),
             "--connect", ",".join(local_mesh(name, base_port)), *extra]
+
+
+def stack_children(services: Sequence[str], base_port: int, extra: Sequence[str], *, body: str = "") -> list[Child]:
+    """One child per service; ``body`` (when given) is perception's ``--body``."""
+    own = {"perception": ["--body", body]} if body else {}
+    return [Child(s, service_command(s, base_port, [*extra, *own.get(s, [])])) for s in services]
 
 
 class Supervisor:
@@ -158,6 +166,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--robot", default="", help="robot profile/namespace for every service (default: talos)")
     parser.add_argument("--base-port", type=int, default=LOCAL_BASE_PORT,
                         help="service i listens on tcp/127.0.0.1:BASE+i (default: %(default)s)")
+    parser.add_argument("--body", default="", help="perception's body source (its --body: synthetic, bvh:FILE, "
+                                                  "depth, depth:sim:CLIP.bvh, depth:rec:DIR, depth:realsense, none)")
     args = parser.parse_args(list(argv))
     only = [s for s in args.only.split(",") if s]
     skip = {s for s in args.skip.split(",") if s}
@@ -167,7 +177,7 @@ def main(argv: Sequence[str]) -> int:
         return 2
     services = [s for s in (only or known) if s not in skip]
     extra = ["--robot", args.robot] if args.robot else []
-    sup = Supervisor([Child(s, service_command(s, args.base_port, extra)) for s in services])
+    sup = Supervisor(stack_children(services, args.base_port, extra, body=args.body))
 
     def on_signal(signum: int, _frame: object) -> None:
         sup.stop.set()

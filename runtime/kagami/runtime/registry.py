@@ -45,7 +45,7 @@ SERVICES: tuple[Service, ...] = (
     Service("perception", "kagami.perception", 0, (
         Command("headpose", "kagami.perception.cli:headpose_main", "offline head pan/tilt of a video/image (CSV)"),
         Command("depth", "kagami.perception.depthtool:main",
-                "depth-camera tools (sim: publish a simulated time-of-flight camera)"),)),
+                "depth-camera tools: sim, play, realsense (publish frames), record, score (the body detector)"),)),
     Service("speech", "kagami.speech", 1),
     Service("sync", "kagami.sync", 2),
     Service("retarget", "kagami.retarget", 3),

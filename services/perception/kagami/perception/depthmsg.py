@@ -8,13 +8,16 @@ z forward), both under one header so a scorer pairs them by ``seq``. Pure: no Ze
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from kagami.protocol import BodyKeypoints, DepthImage, Header
+from kagami.protocol import HUMAN_KEYPOINTS, BodyKeypoints, DepthImage, Header
 
-from .depthsim import DepthFrame
+from .depthframe import CameraFrame
+
+if TYPE_CHECKING:
+    from .depthsim import DepthFrame
 
 MM_PER_M = 1000.0
 UINT16_MAX_MM = 65535
@@ -40,3 +43,14 @@ def truth_keypoints(frame: DepthFrame, header: Header, camera_frame: str = "dept
     """The frame's ground-truth descriptors, in the camera's optical frame, confidence 1."""
     return BodyKeypoints(header=header, names=list(frame.names), points=frame.keypoints_cam.tolist(),
                          confidence=[1.0] * len(frame.names), frame=camera_frame)
+
+
+def camera_messages(frame: CameraFrame, header: Header) -> tuple[DepthImage, BodyKeypoints | None]:
+    """A depth source's frame as its ``DepthImage`` and, for the simulator, the ground truth
+    ``BodyKeypoints`` (nine descriptors, optical frame, confidence 1) under the same header."""
+    k = frame.intrinsics
+    image = DepthImage.from_array(header, frame.pixels, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy)
+    if frame.truth_cam is None:
+        return image, None
+    return image, BodyKeypoints(header=header, names=list(HUMAN_KEYPOINTS), points=frame.truth_cam.tolist(),
+                                confidence=[1.0] * len(HUMAN_KEYPOINTS), frame=image.frame)

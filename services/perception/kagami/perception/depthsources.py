@@ -27,6 +27,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from .depthframe import CameraFrame
 from .pinhole import Intrinsics
 
 DEPTH_KINDS: tuple[str, ...] = ("bus", "sim", "rec", "realsense")
@@ -67,18 +68,6 @@ def parse_depth_spec(arg: str) -> DepthSpec:
     if kind not in ("sim", "rec", "realsense"):
         raise ValueError(f"unknown depth source {arg!r}; use {USAGE}")
     return DepthSpec(kind, rest)
-
-
-@dataclass(frozen=True)
-class CameraFrame:
-    """One frame of a source: (H, W) pixels (uint16 millimetres or float32 metres, 0 = no return),
-    the intrinsics, the source's time ``t`` (s) and, for the simulator, the ground truth (9, 3) in
-    the optical frame."""
-
-    pixels: np.ndarray
-    intrinsics: Intrinsics
-    t: float
-    truth_cam: np.ndarray | None = None
 
 
 Emit = Callable[[CameraFrame], None]

@@ -36,7 +36,9 @@ from kagami.runtime import EXIT_USAGE, Node, nest, opt, run_service
 
 from . import bvh
 from .depthbody import DepthBodyStream, DepthMount, LatestFrame
-from .depthsources import CameraFrame, FrameSource, SourceUnavailable, open_source, parse_depth_spec
+from .depthmsg import camera_messages
+from .depthframe import CameraFrame
+from .depthsources import FrameSource, SourceUnavailable, open_source, parse_depth_spec
 from .face import TrackerConfig
 from .headpose import AngleConfig
 from .headsource import make_head_source
@@ -171,14 +173,10 @@ class PerceptionService:
 
     def on_camera_frame(self, frame: CameraFrame) -> None:
         """A built-in camera's frame: on the bus (``sensor/depth``, truth beside it) and to the detector."""
-        k = frame.intrinsics
-        header = self.images.header()
-        image = DepthImage.from_array(header, frame.pixels, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy)
+        image, truth = camera_messages(frame, self.images.header())
         self.images.put(image)
-        if frame.truth_cam is not None:
-            self.truths.put(BodyKeypoints(header=header, names=list(bvh.DESCRIPTORS),
-                                          points=frame.truth_cam.tolist(), confidence=[1.0] * len(bvh.DESCRIPTORS),
-                                          frame=image.frame))
+        if truth is not None:
+            self.truths.put(truth)
         self.inbox.put(image)
 
     def depth_tick(self, _now_ns: int) -> None:
