@@ -30,13 +30,14 @@ simulated camera's own pose, 2.5 m in front at 1.2 m, by default).
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from kagami.protocol import HUMAN_KEYPOINTS, DepthImage
 
-from .bodydetect import DetectorConfig, detect_body
+from .bodydetect import BodyDetection, DetectorConfig, detect_body
 from .bodytrack import BodyTracker
 from .pinhole import CameraPose, Intrinsics
 
@@ -130,7 +131,10 @@ COUNTERS = ("depth_frames", "depth_frames_detected", "depth_out_of_order",
 class DepthBodyStream:
     """Depth frames -> body keypoints in both frames (module doc). Call from one thread."""
 
-    def __init__(self, mount: DepthMount = DepthMount(), detector: DetectorConfig | None = None) -> None:
+    def __init__(self, mount: DepthMount = DepthMount(), detector: DetectorConfig | None = None,
+                 detect: Callable[[np.ndarray, Intrinsics, DetectorConfig], BodyDetection] = detect_body) -> None:
+        """``detect``: the frame detector (:func:`~.bodydetect.detect_body`; tests pass crafted detections)."""
+        self.detect = detect
         self.mount = mount
         self.pose = mount.pose
         self.detector = detector or DetectorConfig(mirrored=mount.depth_mirrored)
@@ -174,7 +178,7 @@ class DepthBodyStream:
             return None
         depth, intr = image_depth(msg)
         c0 = detect_clock() if detect_clock else 0.0
-        det = self.tracker.update(detect_body(depth, intr, self.detector), msg.header.stamp_ns / 1e9)
+        det = self.tracker.update(self.detect(depth, intr, self.detector), msg.header.stamp_ns / 1e9)
         spent = (detect_clock() - c0) if detect_clock else 0.0
         if det.reason.startswith(NO_RETURNS):
             self._lost("depth_empty_frames", det.reason)
