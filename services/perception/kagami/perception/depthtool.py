@@ -3,7 +3,8 @@
 * ``sim SOURCE`` — the simulated time-of-flight camera (paper Section III's sensor, a BVH clip or
   ``synthetic[:GESTURE]``): every frame as a ``DepthImage`` on ``sensor/depth`` and its ground
   truth on ``sensor/depth/truth`` (same header); a clip loops. Health and liveliness ``depth-sim``.
-* ``play DIR`` — a recording (:mod:`.depthrecord`) at its own timing (``--loop``). ``depth-play``.
+* ``play DIR`` — a recording (:mod:`.depthrecord`) at its own timing (``--loop``), from when the
+  first subscriber of ``sensor/depth`` appears. ``depth-play``.
 * ``realsense`` — a live Intel RealSense (optional ``pyrealsense2``). ``depth-realsense``.
 * ``record DIR`` — writes the frames arriving on ``sensor/depth`` (from any of the above, the
   perception service's built-in camera or a user's own program) as a recording.
@@ -42,8 +43,9 @@ def _seconds_arg(parser) -> None:  # noqa: ANN001 - argparse.ArgumentParser
     parser.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: until Ctrl-C)")
 
 
-def serve(args, command: str, source: FrameSource) -> int:  # noqa: ANN001 - argparse.Namespace
-    """Publish ``source``'s frames (and truth) until Ctrl-C, ``--seconds`` or the source's end."""
+def serve(args, command: str, source: FrameSource, *, wait_for_subscriber: bool = False) -> int:  # noqa: ANN001
+    """Publish ``source``'s frames (and truth) until Ctrl-C, ``--seconds`` or the source's end;
+    ``wait_for_subscriber``: start the source once someone subscribes (a recording's start is not lost)."""
     from .depthmsg import camera_messages
 
     node = tool_node(args, f"depth-{command}", announce=True)
@@ -59,6 +61,8 @@ def serve(args, command: str, source: FrameSource) -> int:  # noqa: ANN001 - arg
             truths.put(truth)
 
     def run() -> None:
+        while wait_for_subscriber and not images.matched() and not node.stop.wait(0.05):
+            pass
         try:
             source.run(node.stop, emit)
         except Exception as exc:  # noqa: BLE001 - reported, the tool exits 1
@@ -117,7 +121,7 @@ def play_main(argv: Sequence[str]) -> int:
         source = rec_camera(args.folder, loop=args.loop == "true")
     except SourceUnavailable as exc:
         return _fail("play", str(exc))
-    return serve(args, "play", source)
+    return serve(args, "play", source, wait_for_subscriber=True)
 
 
 def realsense_main(argv: Sequence[str]) -> int:
