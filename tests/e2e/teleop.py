@@ -73,9 +73,10 @@ def write_face_video(photo: Path, out: Path, seconds: float = 12.0) -> Path:
     return out
 
 
-def perception_args(body_clip: str, clip_dir: str, video: str) -> list[str]:
-    """Perception options of the experiment (flags; the compose stack gets the same as environment)."""
-    return ["--body", f"bvh:{body_clip}", "--fps", str(CLIP_FPS), "--clip-dir", clip_dir,
+def perception_args(body_clip: str, clip_dir: str, video: str, body: str = "bvh") -> list[str]:
+    """Perception options of the experiment (flags; the compose stack gets the same as environment).
+    ``body="depth:sim"``: the clip seen by the simulated depth camera and detected (Section III)."""
+    return ["--body", f"{body}:{body_clip}", "--fps", str(CLIP_FPS), "--clip-dir", clip_dir,
             "--head", f"video:{video}", "--focal-px", str(FOCAL_PX)]
 
 

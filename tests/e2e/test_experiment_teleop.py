@@ -98,6 +98,7 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     t_tracking = time.monotonic_ns()
     before = op.settle(t_tracking)
     out["settle_s"] = before.waited_s
+    out.update({f"settled_{side}_{axis}_m": float(v) for side in HANDS for axis, v in zip("xyz", before.state[side])})
 
     # 3. "move right hand forward 5 cm": +5 cm along the robot base frame's x, the rest holds.
     cmd = op.say("move right hand forward 5 cm")
@@ -166,6 +167,32 @@ def test_teleop_local(bus, start_service, inputs, kin):
         p.wait_alive(90)
     measured = run_experiment(op, kin)
     print("\nEXPERIMENT1 local", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+
+
+def test_teleop_local_depth(bus, start_service, inputs, kin):
+    """Experiment 1 with the body through the depth path: the clip seen by the simulated ToF camera,
+    detected (Section III), then sync, retarget, servo, sim. Then perception is restarted on the
+    BVH-direct frozen clip and the settled hands are compared with the depth run's."""
+    clips = inputs["clips"]
+    procs = [start_service("sim", wait=False), start_service("servo", *SERVO, wait=False),
+             start_service("retarget", wait=False), start_service("sync", wait=False),
+             start_service("speech", wait=False)]
+    perception = start_service("perception", *perception_args(str(inputs["clip"]), str(clips),
+                                                              str(clips / VIDEO_NAME), body="depth:sim"), wait=False)
+    op = Teleop(bus, kin)
+    for p in [*procs, perception]:
+        p.wait_alive(90)
+    measured = run_experiment(op, kin)
+    print("\nEXPERIMENT1 depth", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+    depth_hands = {s: np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) for s in HANDS}
+
+    perception.stop()  # the same frozen pose, BVH-direct; the servo resumes from where it holds
+    start_service("perception", "--body", f"bvh:{clips / FROZEN_NAME}", "--fps", "60", "--head", "none")
+    op.resumes += op.resume_tracking()
+    direct = op.settle(time.monotonic_ns() + int(2 * BLEND_S * 1e9))
+    err = {s: float(np.linalg.norm(depth_hands[s] - direct.state[s])) for s in HANDS}
+    print("EXPERIMENT1 depth-vs-bvh", " ".join(f"{s}_hand_err_mm={v * 1e3:.1f}" for s, v in err.items()),
+          " ".join(f"bvh_{s}_{a}_m={v:.3f}" for s in HANDS for a, v in zip("xyz", direct.state[s])))
 
 
 SERVICES = ("perception", "speech", "sync", "retarget", "servo", "sim", "console")

@@ -85,53 +85,70 @@ def sleep_until(deadline: float, stop: threading.Event) -> bool:
     return not stop.wait(max(0.0, deadline - time.monotonic()))
 
 
-@dataclass(frozen=True)
 class SimCamera:
-    """The simulated ToF camera (:class:`~.depthsim.DepthSimulator`) at ``rate_hz``, looping a clip."""
+    """The simulated ToF camera (:class:`~.depthsim.DepthSimulator`) at ``rate_hz``, looping a clip.
 
-    skeleton: object
-    rate_hz: float
-    noise: str = "default"
-    seed: int = 0
-    encoding: Encoding = "16UC1"
-    name: str = "sim"
+    :meth:`switch` poses the simulated person from another skeleton (a clip or the demonstrator),
+    from its start: what a console request for a clip means when the body comes through this camera.
+    """
+
+    def __init__(self, skeleton: object, rate_hz: float, noise: str = "default", seed: int = 0,
+                 encoding: Encoding = "16UC1", name: str = "sim") -> None:
+        self.rate_hz, self.noise, self.seed, self.encoding, self.name = rate_hz, noise, seed, encoding, name
+        self._lock = threading.Lock()
+        self._skeleton = skeleton
+        self._t0 = time.monotonic()
+
+    def switch(self, skeleton: object, name: str) -> None:
+        with self._lock:
+            self._skeleton, self._t0, self.name = skeleton, time.monotonic(), name
+
+    def _pose(self) -> tuple[dict[str, np.ndarray], float]:
+        with self._lock:
+            skeleton, t = self._skeleton, time.monotonic() - self._t0
+        duration = getattr(skeleton, "duration", None)
+        return skeleton.at(t % duration if duration else t), t  # type: ignore[attr-defined]
 
     def run(self, stop: threading.Event, emit: Emit) -> None:
         from .depthmsg import depth_pixels
         from .depthsim import DepthSimulator
 
-        duration = getattr(self.skeleton, "duration", None)
         period = 1.0 / self.rate_hz
         with DepthSimulator(noise=self.noise, seed=self.seed) as sim:  # made on this thread (EGL)
-            t0 = time.monotonic()
+            start = time.monotonic()
             k = 0
             while not stop.is_set():
-                t = time.monotonic() - t0
-                frame = sim.frame(self.skeleton.at(t % duration if duration else t), t)  # type: ignore[attr-defined]
+                points, t = self._pose()
+                frame = sim.frame(points, t)
                 emit(CameraFrame(depth_pixels(frame.depth, self.encoding), frame.intrinsics, t, frame.keypoints_cam))
-                k = max(k + 1, int(t / period))  # behind: skip the missed ticks, never burst
-                if not sleep_until(t0 + k * period, stop):
+                k = max(k + 1, int((time.monotonic() - start) / period))  # behind: skip missed ticks, never burst
+                if not sleep_until(start + k * period, stop):
                     return
+
+
+def sim_skeleton(source: str, fps: float | None = None) -> object:
+    """The simulated person of ``source``: a BVH clip (at ``fps`` when given; SourceUnavailable when it
+    cannot be read), ``synthetic`` or ``synthetic:GESTURE`` (ValueError for an unknown gesture)."""
+    from . import bvh
+    from .humanbody import clip_skeleton, synthetic_skeleton
+
+    if source == SYNTHETIC or source.startswith(SYNTHETIC + ":"):
+        return synthetic_skeleton(source.partition(":")[2])
+    try:
+        return clip_skeleton(bvh.load_bvh(source, fps=fps))
+    except (OSError, bvh.BVHError) as exc:
+        raise SourceUnavailable(str(exc)) from None
 
 
 def sim_camera(source: str, *, rate_hz: float, fps: float | None = None, noise: str = "default", seed: int = 0,
                encoding: Encoding = "16UC1") -> SimCamera:
     """The simulated camera of ``source`` (a BVH clip, ``synthetic`` or ``synthetic:GESTURE``)."""
-    from . import bvh
-    from .humanbody import clip_skeleton, synthetic_skeleton
     from .tofnoise import noise_preset
 
     if not rate_hz > 0:
         raise ValueError(f"the simulated camera's rate must be positive, got {rate_hz}")
     noise_preset(noise)  # ValueError naming the presets
-    if source == SYNTHETIC or source.startswith(SYNTHETIC + ":"):
-        skeleton = synthetic_skeleton(source.partition(":")[2])
-    else:
-        try:
-            skeleton = clip_skeleton(bvh.load_bvh(source, fps=fps))
-        except (OSError, bvh.BVHError) as exc:
-            raise SourceUnavailable(str(exc)) from None
-    return SimCamera(skeleton, rate_hz, noise, seed, encoding, name=f"sim:{source}")
+    return SimCamera(sim_skeleton(source, fps), rate_hz, noise, seed, encoding, name=f"sim:{source}")
 
 
 @dataclass(frozen=True)

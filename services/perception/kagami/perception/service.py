@@ -38,7 +38,7 @@ from . import bvh
 from .depthbody import DepthBodyStream, DepthMount, LatestFrame
 from .depthmsg import camera_messages
 from .depthframe import CameraFrame
-from .depthsources import FrameSource, SourceUnavailable, open_source, parse_depth_spec
+from .depthsources import FrameSource, SimCamera, SourceUnavailable, open_source, parse_depth_spec, sim_skeleton
 from .face import TrackerConfig
 from .headpose import AngleConfig
 from .headsource import make_head_source
@@ -290,7 +290,7 @@ class PerceptionService:
                 return self._reject("control_stale", f"out of order (seq {h.seq} after {last})")
             self._last_control[h.source] = h.seq
             if self.depth is not None:
-                return self._reject("control_rejected", f"the body comes from {self.depth_name} (--body)")
+                return self._depth_control(msg)
             if msg.action == "stop":
                 self.player.stop()
                 self.node.log.info("body stream stopped by request")
@@ -315,6 +315,29 @@ class PerceptionService:
                     return self._reject("control_rejected", str(exc))
                 self.node.log.info(f"body stream started: {self.player.source_name}")
             self._status()
+        return None
+
+    def _depth_control(self, msg: SourceControl) -> None:
+        """With the simulated camera, a start request poses its person from that clip or gesture;
+        every other request is rejected (the body comes from a camera; ``--body`` chooses it)."""
+        if not isinstance(self.camera, SimCamera) or msg.action != "start":
+            return self._reject("control_rejected", f"the body comes from {self.depth_name} (--body); only a "
+                                                    "start request re-poses a simulated camera's person")
+        try:
+            if msg.source == "synthetic":
+                synthetic_body(msg.item)  # ValueError for an unknown gesture
+                spec = f"synthetic:{msg.item}" if msg.item else "synthetic"
+                skeleton = sim_skeleton(spec)
+            else:
+                path, fps = resolve_clip(msg.item, self.clip_dir)
+                spec = path.name
+                skeleton = sim_skeleton(str(path), fps if fps is not None else self.cfg.fps)
+        except (OSError, ValueError) as exc:
+            return self._reject("control_rejected", str(exc))
+        self.camera.switch(skeleton, f"sim:{spec}")
+        self.depth_name = f"depth:sim:{spec}"
+        self.node.log.info(f"simulated depth camera now shows {spec}")
+        self._status()
         return None
 
     def close(self) -> None:
