@@ -146,3 +146,25 @@ def test_play_and_rec_source_refuse_a_missing_recording(tmp_path) -> None:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         text = out.stdout + out.stderr
         assert out.returncode == 2 and "cannot read depth recording" in text and "Traceback" not in text, text
+
+
+def _camera_snippet() -> str:
+    import re
+
+    from support.harness import REPO_ROOT
+
+    text = (REPO_ROOT / "services" / "perception" / "README.md").read_text()
+    section = text.split("**Any other depth camera**", 1)[1].split("\n### ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, re.S)
+    assert len(blocks) == 1 and "tcp/127.0.0.1:7447" in blocks[0]
+    return blocks[0]
+
+
+def test_readme_camera_snippet_feeds_the_detector(bus, start_service, tmp_path) -> None:
+    start_service("perception", "--body", "depth", "--head", "none")
+    script = tmp_path / "my_camera.py"
+    script.write_text(_camera_snippet().replace("tcp/127.0.0.1:7447", bus.endpoint))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    hl = health(bus, lambda x: x.counters.get("depth_frames", 0) >= 1)
+    assert hl.counters["depth_no_person"] >= 1 and "nobody" in hl.message  # a flat wall: nobody in view

@@ -61,7 +61,8 @@ def detect_p50(score: Score) -> float:
 
 
 def accuracy_fields(score: Score) -> str:
-    """``hand_err_mm_p50=… hand_err_mm_p95=… elbow_err_mm_p50=… shoulder_err_mm_p50=… detected_pct=… swaps=…``."""
+    """The accuracy ``key=value`` fields: ``hand_err_mm_p50=… hand_err_mm_p95=… elbow_err_mm_p50=…
+    shoulder_err_mm_p50=… detected_pct=… swaps=…``."""
     return (f"hand_err_mm_p50={score.pct('hand', 50):.0f} hand_err_mm_p95={score.pct('hand', 95):.0f} "
             f"elbow_err_mm_p50={score.pct('elbow', 50):.0f} shoulder_err_mm_p50={score.pct('shoulder', 50):.0f} "
             f"detected_pct={score.detected_pct:.1f} swaps={score.swaps}")

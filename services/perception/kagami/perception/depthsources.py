@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -200,14 +200,14 @@ class RealSenseCamera:
     name: str = "realsense"
 
     def run(self, stop: threading.Event, emit: Emit) -> None:
-        rs = self.rs
-        pipeline = rs.pipeline()  # type: ignore[attr-defined]
-        config = rs.config()  # type: ignore[attr-defined]
-        config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)  # type: ignore[attr-defined]
+        rs: Any = self.rs
+        pipeline = rs.pipeline()
+        config = rs.config()
+        config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)
         profile = pipeline.start(config)
         try:
             scale = profile.get_device().first_depth_sensor().get_depth_scale()  # metres per unit
-            k = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()  # type: ignore[attr-defined]
+            k = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
             intr = Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
             t0 = time.monotonic()
             while not stop.is_set():
