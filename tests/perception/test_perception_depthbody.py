@@ -186,3 +186,16 @@ def test_score_prints_the_bench_line_and_writes_the_frames(tmp_path) -> None:
                         rf"shoulder_err_mm_p50={num} detected_pct={num} swaps=\d+ detect_ms_p50={num}", last), last
     data = np.load(tmp_path / "s.npz")
     assert data["points"].shape == data["truth"].shape == (4, 9, 3) and data["confidence"].shape == (4, 9)
+
+
+def test_reach_gate_drops_a_hand_beyond_an_arms_reach() -> None:
+    from kagami.perception.depthbody import reach_gate
+
+    det = _det({"left_shoulder": (0.19, -0.3, 2.5), "left_elbow": (0.22, 0.0, 2.5), "left_wrist": (0.2, 1.0, 2.4),
+                "right_shoulder": (-0.19, -0.3, 2.5), "right_wrist": (-0.5, -0.6, 2.3), "right_elbow": (-1, 0, 2.5)})
+    gated, cut = reach_gate(det, 0.8, 0.5)
+    names = [n for n, c in zip(HUMAN_KEYPOINTS, gated.confidence) if c > 0]
+    assert cut == 2 and "left_wrist" not in names and "right_elbow" not in names  # 1.3 m and 0.85 m away
+    assert {"left_elbow", "right_wrist", "left_shoulder"} <= set(names)
+    assert np.all(np.isnan(gated.points[HUMAN_KEYPOINTS.index("left_wrist")]))
+    assert reach_gate(det, 0.0, 0.0) == (det, 0)  # 0 disables

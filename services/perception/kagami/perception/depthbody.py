@@ -8,8 +8,9 @@ What the perception service runs with ``--body depth…``:
 2. :class:`DepthBodyStream` — per frame taken: ordering (a frame of the same camera with a lower
    ``seq`` and an older wall stamp is ``out_of_order``; a lower ``seq`` with a newer stamp is a
    camera restart and resets the tracker), age (older than ``depth_max_age_s`` by the wall clock:
-   ``stale``), then :func:`~.bodydetect.detect_body` and :class:`~.bodytrack.BodyTracker`, then
-   the camera → human frame transform of :class:`DepthMount`.
+   ``stale``), then :func:`~.bodydetect.detect_body`, the reach gate (:func:`reach_gate`: a
+   wrist or elbow farther from its shoulder than an arm reaches is not found) and
+   :class:`~.bodytrack.BodyTracker`, then the camera → human frame transform of :class:`DepthMount`.
 3. **Missing keypoints**: a keypoint not found in a frame where the person is found repeats its
    last detected position with confidence 0 (the sensor model's convention; retarget leaves
    descriptors below ``--min-confidence`` out of the task and sync carries the confidence); a
@@ -31,13 +32,13 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from kagami.protocol import HUMAN_KEYPOINTS, DepthImage
 
-from .bodydetect import BodyDetection, DetectorConfig, detect_body
+from .bodydetect import INDEX, BodyDetection, DetectorConfig, detect_body
 from .bodytrack import BodyTracker
 from .pinhole import CameraPose, Intrinsics
 
@@ -61,6 +62,10 @@ class DepthMount:
         "help": "the depth image is mirrored (the person's left on the image left)"})
     depth_max_age_s: float = field(default=0.5, metadata={
         "help": "depth frames older than this (wall clock) are dropped as stale (0: never)"})
+    depth_wrist_reach_m: float = field(default=0.8, metadata={
+        "help": "a wrist detected farther than this from its shoulder is implausible: not found (0: no check)"})
+    depth_elbow_reach_m: float = field(default=0.5, metadata={
+        "help": "an elbow detected farther than this from its shoulder is implausible: not found (0: no check)"})
     depth_sim_rate_hz: float = field(default=15.0, metadata={
         "help": "frame rate of the built-in simulated camera (depth:sim:...)"})
     depth_noise: str = field(default="default", metadata={
@@ -72,6 +77,8 @@ class DepthMount:
             raise ValueError("the depth camera's position and pitch must be finite")
         if not -89.0 <= self.depth_camera_pitch_deg <= 89.0:
             raise ValueError(f"--depth-camera-pitch-deg must be within -89..89, got {self.depth_camera_pitch_deg}")
+        if min(self.depth_wrist_reach_m, self.depth_elbow_reach_m) < 0:
+            raise ValueError("--depth-wrist-reach-m and --depth-elbow-reach-m must not be negative")
         if self.depth_max_age_s < 0 or not self.depth_sim_rate_hz > 0:
             raise ValueError("--depth-max-age-s must not be negative and --depth-sim-rate-hz must be positive")
 
@@ -104,6 +111,27 @@ class LatestFrame:
             return frame
 
 
+_ARM = {side: tuple(INDEX[f"{side}_{part}"] for part in ("shoulder", "elbow", "wrist")) for side in ("left", "right")}
+
+
+def reach_gate(det: BodyDetection, wrist_m: float, elbow_m: float) -> tuple[BodyDetection, int]:
+    """The detection with each wrist (elbow) found farther than ``wrist_m`` (``elbow_m``) from its
+    shoulder marked not found (confidence 0, NaN), and how many were: a human arm reaches about
+    0.56 m (upper arm 0.30 + forearm 0.26 m for a 0.38 m shoulder span), so such a point is
+    another extremity (a foot, an arm stub's end) taken for the hand. 0 disables a bound; a
+    keypoint whose shoulder was not found is kept."""
+    points, conf = det.points.copy(), det.confidence.copy()
+    cut = 0
+    for shoulder, elbow, wrist in _ARM.values():
+        if conf[shoulder] <= 0:
+            continue
+        for k, reach in ((elbow, elbow_m), (wrist, wrist_m)):
+            if reach > 0 and conf[k] > 0 and np.linalg.norm(points[k] - points[shoulder]) > reach:
+                points[k], conf[k] = np.nan, 0.0
+                cut += 1
+    return (replace(det, points=points, confidence=conf) if cut else det), cut
+
+
 def image_depth(msg: DepthImage) -> tuple[np.ndarray, Intrinsics]:
     """The frame as float32 z-depth metres (0 = no return; NaN pixels become 0) and its intrinsics."""
     raw = np.asarray(msg.to_array())
@@ -125,7 +153,7 @@ class BodyFrame:
 
 COUNTERS = ("depth_frames", "depth_frames_detected", "depth_out_of_order",
             "depth_stale", "depth_empty_frames", "depth_no_person", "depth_camera_restarts",
-            "depth_keypoints_missing")
+            "depth_keypoints_missing", "depth_keypoints_implausible")
 
 
 class DepthBodyStream:
@@ -178,7 +206,10 @@ class DepthBodyStream:
             return None
         depth, intr = image_depth(msg)
         c0 = detect_clock() if detect_clock else 0.0
-        det = self.tracker.update(self.detect(depth, intr, self.detector), msg.header.stamp_ns / 1e9)
+        det, cut = reach_gate(self.detect(depth, intr, self.detector), self.mount.depth_wrist_reach_m,
+                              self.mount.depth_elbow_reach_m)
+        self.counts["depth_keypoints_implausible"] += cut
+        det = self.tracker.update(det, msg.header.stamp_ns / 1e9)
         spent = (detect_clock() - c0) if detect_clock else 0.0
         if det.reason.startswith(NO_RETURNS):
             self._lost("depth_empty_frames", det.reason)
