@@ -181,8 +181,9 @@ def test_teleop_local_depth(bus, start_service, inputs, kin):
     procs = [start_service("sim", wait=False), start_service("servo", *SERVO, wait=False),
              start_service("retarget", wait=False), start_service("sync", wait=False),
              start_service("speech", wait=False)]
-    # noise-free camera: with the default ToF noise the detections of the frozen pose jitter and jump
-    # (measured: the hands never settled, 77 mm spread over 1 s, false contacts on the hanging left arm)
+    # a noise-free camera: with the default ToF noise the detections of the still pose jitter by a pixel
+    # (1.1 cm at 2.5 m) and jump (the right shoulder 13-17 cm inward in 5 of 40 frames), and the robot's
+    # hands never settle to 3 mm (measured: 31 mm spread over 1 s); tests/e2e/README.md
     perception = start_service("perception", *perception_args(str(inputs["clip"]), str(clips),
                                                               str(clips / VIDEO_NAME), body="depth:sim"),
                                "--depth-noise", DEPTH_NOISE, wait=False)

@@ -84,6 +84,9 @@ def _clip_dir(cfg: PerceptionConfig) -> str:
     body = parse_source(cfg.body, "body")
     if body.kind == "bvh":
         return str(Path(body.arg).resolve().parent)
+    clip = body.arg.partition(":")[2] if body.kind == "depth" and body.arg.startswith("sim:") else ""
+    if clip and not clip.startswith("synthetic"):
+        return str(Path(clip).resolve().parent)
     return str(_DEV_CLIP_DIR) if _DEV_CLIP_DIR.is_dir() else ""
 
 
@@ -131,7 +134,7 @@ class PerceptionService:
         if self._camera_thread is not None:
             self._camera_thread.start()
         node.log.info(f"body {self.depth_name if self.depth else self.player.source_name} at {cfg.body_rate_hz:g} Hz"
-                      f"{'' if self.player.running else ' (waiting for start)'}, head "
+                      f"{'' if self.player.running or self.depth else ' (waiting for start)'}, head "
                       f"{self.head.name if self.head else 'none'} at {cfg.head_rate_hz:g} Hz; "
                       f"clips from {self.clip_dir or '(none)'}")
 
