@@ -168,3 +168,23 @@ def test_readme_camera_snippet_feeds_the_detector(bus, start_service, tmp_path) 
     assert out.returncode == 0, out.stderr
     hl = health(bus, lambda x: x.counters.get("depth_frames", 0) >= 1)
     assert hl.counters["depth_no_person"] >= 1 and "nobody" in hl.message  # a flat wall: nobody in view
+
+
+def test_perception_replays_a_recording_and_detects_it(bus, start_service, frames, tmp_path) -> None:
+    from kagami.perception.depthmsg import depth_pixels
+    from kagami.perception.depthrecord import RecordingWriter
+
+    writer = RecordingWriter(tmp_path / "rec")
+    for f in frames:
+        writer.add(depth_pixels(f.depth, "16UC1"), f.intrinsics, f.t)
+    writer.close()
+    human = bus.collect("human/keypoints", BodyKeypoints)
+    start_service("perception", "--body", f"depth:rec:{tmp_path / 'rec'}", "--head", "none")
+    got = human.wait_count(3, timeout=30)  # looped: the 4 frames play again and again
+    world = np.array([f.keypoints_world for f in frames])
+    for m in got:
+        assert m.names == list(HUMAN_KEYPOINTS)
+        err = np.linalg.norm(world - np.array(m.points), axis=2).mean(axis=1).min()
+        assert err < 0.08, err  # one of the recorded poses, in the human frame
+    hl = health(bus, lambda x: x.counters.get("depth_frames_detected", 0) >= 3)
+    assert hl.message.startswith("body depth:rec:") and hl.message.endswith("rec: person detected"), hl.message
