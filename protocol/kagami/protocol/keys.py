@@ -43,10 +43,12 @@ class Topic:
 
 
 TOPICS: tuple[Topic, ...] = (
-    Topic("sensor/depth", m.DepthImage, "a depth camera (simulated ToF, recording, live camera), any tool",
-          "perception (body detector), console", "~30 Hz",
+    Topic("sensor/depth", m.DepthImage, "a depth camera (`kagami depth sim|play|realsense`, perception's built-in "
+          "`--body depth:sim|rec|realsense` camera), any tool",
+          "perception (body detector, `--body depth`), console, `kagami depth record`", "~30 Hz",
           "Depth frames with camera intrinsics, binary encoding (Sec. III)."),
-    Topic("sensor/depth/truth", m.BodyKeypoints, "the simulated depth camera (`kagami depth sim`)",
+    Topic("sensor/depth/truth", m.BodyKeypoints, "the simulated depth camera (`kagami depth sim`, perception "
+          "`--body depth:sim:…`)",
           "detector scoring, tests", "with each simulated frame",
           "Ground-truth keypoints of each simulated depth frame, in its camera frame (same header seq)."),
     Topic("perception/depth/keypoints", m.BodyKeypoints, "perception (body detector)", "console (depth view), scoring",
