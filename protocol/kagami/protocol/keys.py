@@ -43,8 +43,8 @@ class Topic:
 
 
 TOPICS: tuple[Topic, ...] = (
-    Topic("sensor/depth", m.DepthImage, "a depth camera (`kagami depth sim|play|realsense`, perception's built-in "
-          "`--body depth:sim|rec|realsense` camera), any tool",
+    Topic("sensor/depth", m.DepthImage, "a depth camera (`kagami depth sim`, `play`, `realsense`; perception's built-in "
+          "camera, `--body depth:sim:…`, `depth:rec:…`, `depth:realsense`), any tool",
           "perception (body detector, `--body depth`), console, `kagami depth record`", "~30 Hz",
           "Depth frames with camera intrinsics, binary encoding (Sec. III)."),
     Topic("sensor/depth/truth", m.BodyKeypoints, "the simulated depth camera (`kagami depth sim`, perception "
