@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kagami.protocol import HandCommandSpec, NudgeSpec
+from kagami.protocol import HandCommandSpec, NudgeSpec, ServiceHealth
 from support.dockerstack import Stack, base_image, compose_command, require_engine
 from support.harness import REPO_ROOT, TestBus, shared_data
 
@@ -167,16 +167,19 @@ def test_teleop_local(bus, start_service, inputs, kin):
         p.wait_alive(90)
     measured = run_experiment(op, kin)
     print("\nEXPERIMENT1 local", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+    SETTLED_BVH.update({s: np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) for s in HANDS})
 
 
+SETTLED_BVH: dict[str, np.ndarray] = {}
+"""The settled hands (before the nudge) of the BVH-direct run, for the depth run's comparison."""
 DEPTH_NOISE = "none"
 """The simulated depth camera's noise in the depth-path experiment (see the test)."""
 
 
 def test_teleop_local_depth(bus, start_service, inputs, kin):
     """Experiment 1 with the body through the depth path: the clip seen by the simulated ToF camera,
-    detected (Section III), then sync, retarget, servo, sim. Then perception is restarted on the
-    BVH-direct frozen clip and the settled hands are compared with the depth run's."""
+    detected (Section III), then sync, retarget, servo, sim. After ``test_teleop_local`` in the same
+    session it also prints the settled hands' distance from that BVH-direct run's."""
     clips = inputs["clips"]
     procs = [start_service("sim", wait=False), start_service("servo", *SERVO, wait=False),
              start_service("retarget", wait=False), start_service("sync", wait=False),
@@ -188,19 +191,19 @@ def test_teleop_local_depth(bus, start_service, inputs, kin):
                                                               str(clips / VIDEO_NAME), body="depth:sim"),
                                "--depth-noise", DEPTH_NOISE, wait=False)
     op = Teleop(bus, kin)
+    depth_health = bus.collect("health/perception", ServiceHealth)
     for p in [*procs, perception]:
         p.wait_alive(90)
-    measured = run_experiment(op, kin)
+    try:
+        measured = run_experiment(op, kin)
+    except AssertionError as exc:
+        last = depth_health.messages[-1] if depth_health.messages else "no health/perception"
+        raise AssertionError(f"{exc}\nperception said: {last}") from None
     print("\nEXPERIMENT1 depth", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
-    depth_hands = {s: np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) for s in HANDS}
-
-    perception.stop()  # the same frozen pose, BVH-direct; the servo resumes from where it holds
-    start_service("perception", "--body", f"bvh:{clips / FROZEN_NAME}", "--fps", "60", "--head", "none")
-    op.resumes += op.resume_tracking()
-    direct = op.settle(time.monotonic_ns() + int(2 * BLEND_S * 1e9))
-    err = {s: float(np.linalg.norm(depth_hands[s] - direct.state[s])) for s in HANDS}
-    print("EXPERIMENT1 depth-vs-bvh", " ".join(f"{s}_hand_err_mm={v * 1e3:.1f}" for s, v in err.items()),
-          " ".join(f"bvh_{s}_{a}_m={v:.3f}" for s in HANDS for a, v in zip("xyz", direct.state[s])))
+    if SETTLED_BVH:  # test_teleop_local ran before in this session: the BVH-direct run of the same experiment
+        err = {s: float(np.linalg.norm(np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) - SETTLED_BVH[s]))
+               for s in HANDS}
+        print("EXPERIMENT1 depth-vs-bvh", " ".join(f"{s}_hand_err_mm={v * 1e3:.1f}" for s, v in err.items()))
 
 
 SERVICES = ("perception", "speech", "sync", "retarget", "servo", "sim", "console")

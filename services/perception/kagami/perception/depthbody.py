@@ -60,7 +60,7 @@ class DepthMount:
         "help": "depth camera downward tilt, degrees (it looks back along -x at the person)"})
     depth_mirrored: bool = field(default=False, metadata={
         "help": "the depth image is mirrored (the person's left on the image left)"})
-    depth_max_age_s: float = field(default=0.5, metadata={
+    depth_max_age_s: float = field(default=1.0, metadata={
         "help": "depth frames older than this (wall clock) are dropped as stale (0: never)"})
     depth_wrist_reach_m: float = field(default=0.8, metadata={
         "help": "a wrist detected farther than this from its shoulder is implausible: not found (0: no check)"})
