@@ -148,7 +148,6 @@ class BodyFrame:
     camera: np.ndarray
     human: np.ndarray
     confidence: np.ndarray
-    detect_s: float = 0.0
 
 
 COUNTERS = ("depth_frames", "depth_frames_detected", "depth_out_of_order",
@@ -192,7 +191,7 @@ class DepthBodyStream:
         self.reason = reason
         self._forget()
 
-    def process(self, msg: DepthImage, now_wall_ns: int, detect_clock=None) -> BodyFrame | None:  # noqa: ANN001
+    def process(self, msg: DepthImage, now_wall_ns: int) -> BodyFrame | None:
         """The keypoints of ``msg``, or None (counted, :attr:`reason` says why) when none are published."""
         self.counts["depth_frames"] += 1
         if self._order(msg):
@@ -205,12 +204,10 @@ class DepthBodyStream:
             self.reason = f"stale depth frame ({age:.2f} s old)"
             return None
         depth, intr = image_depth(msg)
-        c0 = detect_clock() if detect_clock else 0.0
         det, cut = reach_gate(self.detect(depth, intr, self.detector), self.mount.depth_wrist_reach_m,
                               self.mount.depth_elbow_reach_m)
         self.counts["depth_keypoints_implausible"] += cut
         det = self.tracker.update(det, msg.header.stamp_ns / 1e9)
-        spent = (detect_clock() - c0) if detect_clock else 0.0
         if det.reason.startswith(NO_RETURNS):
             self._lost("depth_empty_frames", det.reason)
             return None
@@ -225,4 +222,4 @@ class DepthBodyStream:
         self.counts["depth_frames_detected"] += 1
         self.reason = ""
         return BodyFrame(tuple(n for n, k in zip(HUMAN_KEYPOINTS, keep) if k), cam, self.pose.to_world(cam),
-                         np.where(found, det.confidence, 0.0)[keep], spent)
+                         np.where(found, det.confidence, 0.0)[keep])

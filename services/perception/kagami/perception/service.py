@@ -188,7 +188,7 @@ class PerceptionService:
         if msg is None or self.depth is None:
             return
         before = self.depth.reason
-        out = self.depth.process(msg, time.time_ns(), time.thread_time)
+        out = self.depth.process(msg, time.time_ns())
         if self.depth.reason != before:
             if self.depth.reason:
                 self.node.log.info(f"depth: {self.depth.reason}")
