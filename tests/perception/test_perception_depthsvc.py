@@ -12,7 +12,8 @@ import pytest
 
 from kagami.perception.depthmsg import depth_image
 from kagami.perception.depthrecord import Recording
-from kagami.protocol import HUMAN_KEYPOINTS, BodyKeypoints, DepthImage, ServiceHealth, encode, encoding_string
+from kagami.protocol import (HUMAN_KEYPOINTS, BodyKeypoints, DepthImage, ServiceHealth, SourceControl, encode,
+                             encoding_string)
 from kagami.runtime.node import new_header
 
 pytestmark = [pytest.mark.slow]
@@ -100,6 +101,15 @@ def test_perception_runs_the_simulated_camera_itself(bus, start_service) -> None
     assert all(m.names == list(HUMAN_KEYPOINTS) for m in got[1:])
     hl = health(bus, lambda x: x.counters.get("depth_frames_detected", 0) >= 3)
     assert "body depth:sim:synthetic:wave: person detected" in hl.message
+
+    # console requests: a start re-poses the simulated person; a stop is rejected (a camera runs on)
+    control = bus.publisher("perception/control", SourceControl)
+    assert control.wait_matched(10)
+    control.put(SourceControl(header=control.header(), action="start", source="synthetic", item="raise_both"))
+    health(bus, lambda x: "body depth:sim:synthetic:raise_both:" in x.message)
+    control.put(SourceControl(header=control.header(), action="stop"))
+    hl = health(bus, lambda x: x.counters.get("control_rejected", 0) >= 1)
+    assert "only a start request re-poses" in hl.message
 
 
 def test_record_then_play_round_trip(bus, tmp_path) -> None:
