@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import viser
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
+from kagami.protocol import (BodyKeypoints, DepthImage, ExternalWrench, HandCommand, JointReference, JointState,
                              RetargetStatus, ServiceHealth, ServoCommand, ServoStatus, SourceControl, SpeechCommand,
                              TaskFrame, Utterance)
 from kagami.runtime import Node, Publisher, opt, profile_opt, run_service
@@ -20,6 +20,8 @@ from kagami.runtime import Node, Publisher, opt, profile_opt, run_service
 from . import actions
 from .actions import PushSpec
 from .badge import badge
+from .depthfeed import DepthFeed
+from .depthview import Camera, depth_view
 from .history import validate_text
 from .robot import ConsoleRobot, load_robot
 from .scene import RobotScene
@@ -41,6 +43,10 @@ class ConsoleConfig:
     push_left: str = opt("arm_left_7_link", "body pushed by 'Push the arm' (left)")
     push_right: str = opt("arm_right_7_link", "body pushed by 'Push the arm' (right)")
     clips: tuple[str, ...] = opt((), "BVH clips offered for the bvh motion source (comma-separated; empty: free text)")
+    depth_hz: float = opt(5.0, "depth view update rate (at most 10 Hz; 0: no depth view)")
+    depth_width: int = opt(160, "depth view width in pixels (frames are downsampled by an integer step to at most this)")
+    depth_near_m: float = opt(0.5, "depth view colour range: nearest depth (red)")
+    depth_far_m: float = opt(4.5, "depth view colour range: farthest depth (blue)")
 
 
 class Operator:
@@ -93,6 +99,9 @@ class ConsoleService:
 
     def __init__(self, node: Node, cfg: ConsoleConfig) -> None:
         self.node, self.cfg = node, cfg
+        if cfg.depth_hz > 10.0 or cfg.depth_width < 16 or not cfg.depth_far_m > cfg.depth_near_m:
+            raise ValueError("depth view: --depth-hz must be at most 10, --depth-width at least 16 and "
+                             "--depth-far-m larger than --depth-near-m")
         self.robot: ConsoleRobot | None = None if cfg.profile.lower() == "none" else load_robot(cfg.profile)
         if self.robot is not None and self.robot.mesh_errors:
             node.log.warning(f"{len(self.robot.mesh_errors)} visual meshes not loaded: {self.robot.mesh_errors[0]}")
@@ -114,6 +123,12 @@ class ConsoleService:
         node.subscribe("speech/command", SpeechCommand, s.on_speech)
         node.subscribe("health/*", ServiceHealth, s.on_health)
         node.watch_alive(s.on_alive)
+        self.depth = DepthFeed()
+        self._depth_seen, self._depth_views = False, 0
+        if cfg.depth_hz > 0:
+            node.subscribe("sensor/depth", DepthImage, self.depth.on_image)
+            node.subscribe("perception/depth/keypoints", BodyKeypoints, self.depth.on_keypoints)
+            node.rate_loop(cfg.depth_hz, self.depth_tick, name="depth")
         node.add_counters(self.counters)
         node.rate_loop(cfg.render_hz, self.render, name="render")
         node.rate_loop(cfg.panel_hz, self.panels, name="panels")
@@ -123,7 +138,30 @@ class ConsoleService:
         print(f"Kagami console: open {self.url}", flush=True)
 
     def counters(self) -> dict[str, int]:
-        return {**self.state.counter_values(), "browsers": len(self.server.get_clients())}
+        return {**self.state.counter_values(), "browsers": len(self.server.get_clients()),
+                "depth_frames": self.depth.frames, "depth_keypoint_sets": self.depth.keypoint_sets,
+                "depth_views": self._depth_views}
+
+    def depth_tick(self, _tick: int) -> None:
+        """Draw the newest depth frame (with its keypoints) when there is one; else 'no depth camera'."""
+        now = time.monotonic()
+        pick = self.depth.pick(now)
+        if pick is None:
+            if self._depth_seen and not self.depth.seen(now):
+                self._depth_seen = False
+                self.ui.show_depth(None, False)
+            return
+        img, kp, c = pick.image, pick.keypoints, self.cfg
+        picture = depth_view(img.to_array(), Camera(img.fx, img.fy, img.cx, img.cy),
+                             names=kp.names if kp else (), points=kp.points if kp else (),
+                             confidence=kp.confidence if kp else (), max_width=c.depth_width,
+                             near_m=c.depth_near_m, far_m=c.depth_far_m)
+        found = sum(1 for x in kp.confidence if x > 0) if kp else 0
+        text = (f"{img.width}x{img.height} {img.encoding} from {img.header.source}; "
+                + (f"{found}/{len(kp.names)} keypoints" if kp else "no keypoints (is the detector running?)"))
+        self._depth_seen = True
+        self._depth_views += 1
+        self.ui.show_depth(picture, True, text)
 
     def render(self, _tick: int) -> None:
         up = self.tracker.step(self.state.snapshot())

@@ -118,6 +118,11 @@ class ConsoleUi:
             self.show_ghost = gui.add_checkbox("Show reference ghost", True)
             self.show_human = gui.add_checkbox("Show human skeleton", True)
             self.collision = gui.add_html(render.collision_html(None, None, False))
+        # ---- depth camera (the detector's input and its keypoints)
+        with tabs.add_tab("Depth", viser.Icon.CAMERA):
+            self.depth_note = gui.add_html(self._depth_note(False, ""))
+            self.depth_image = gui.add_image(np.zeros((120, 160, 3), np.uint8), label="sensor/depth", format="jpeg",
+                                             jpeg_quality=80, visible=False)
         # ---- services
         with tabs.add_tab("Services", viser.Icon.HEART_RATE_MONITOR):
             self.services = gui.add_html(render.services_html([]))
@@ -178,6 +183,21 @@ class ConsoleUi:
 
     def show_collision(self, pair: tuple[str, str] | None, distance: float | None, warn: bool) -> None:
         self._set(self.collision, render.collision_html(pair, distance, warn))
+
+    @staticmethod
+    def _depth_note(seen: bool, text: str) -> str:
+        if not seen:
+            return '<div class="depth-note" data-depth="none" style="font-size:0.85em;color:#868e96">no depth camera</div>'
+        return (f'<div class="depth-note" data-depth="live" style="font-size:0.8em;color:#495057">'
+                f'{render.escape(text)}</div>')
+
+    def show_depth(self, picture: np.ndarray | None, seen: bool, text: str = "") -> None:
+        """Show a new depth picture (None: keep the last one); ``seen`` False hides it: no depth camera."""
+        if picture is not None:
+            self.depth_image.image = picture
+        if self.depth_image.visible != seen:
+            self.depth_image.visible = seen
+        self._set(self.depth_note, self._depth_note(seen, text))
 
     def show_plot(self, name: str, data: tuple[np.ndarray, ...]) -> None:
         if len(data[0]) < 2:
