@@ -69,6 +69,10 @@ class ArmConfig:
     upper_to_span: float = 0.30 / 0.38
     fore_to_span: float = 0.26 / 0.38
     consistent_m: float = 0.12
+    reach_to_span: float = 0.75 / 0.38
+    """Arm-length prior: a hand is at most this many shoulder spans from its shoulder (upper arm +
+    forearm + hand of an average adult, 0.30 + 0.26 + 0.09 m, with slack, over a 0.38 m span); a
+    closest-point candidate farther from both shoulders (a foot stepped forward, a knee) is no hand."""
 
 
 @dataclass(frozen=True)
@@ -279,9 +283,12 @@ def front_hand(blob: np.ndarray, depth: np.ndarray, intr: Intrinsics, shoulder_m
 
 
 def front_blobs(mask: np.ndarray, depth: np.ndarray, torso: Torso, cfg: ArmConfig) -> list[np.ndarray]:
-    """Silhouette blobs at least ``front_m`` nearer than the torso (big enough for a hand); one
-    straddling the midline alone is split there (two hands together)."""
-    front = (mask & (depth > 0) & (depth < torso.torso_z - cfg.front_m)).astype(np.uint8)
+    """Silhouette blobs at least ``front_m`` nearer than the torso (big enough for a hand) and above
+    ``max_below_m`` under the shoulders (no foot or knee); one straddling the midline alone is split
+    there (two hands together)."""
+    front = mask & (depth > 0) & (depth < torso.torso_z - cfg.front_m)
+    front[max(int(torso.shoulder_px[0][1] + cfg.max_below_m * torso.scale), 0):, :] = False
+    front = front.astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(front, connectivity=8)
     min_area = cfg.front_min_area_m2 * torso.scale ** 2
     out = [labels == k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_area]
@@ -339,10 +346,11 @@ def find_arms(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, torso: Tors
         if found is not None:
             skel[side] = skeleton_arm(found[1], mask, torso.shoulders[side], depth, intr, cfg)
     shoulder_mid = 0.5 * (torso.shoulders[0] + torso.shoulders[1])
-    fronts = [f for f in (front_hand(b, depth, intr, shoulder_mid, cfg) for b in front_blobs(mask, depth, torso, cfg))
-              if f is not None]
-    pick = assign_two([f.wrist for f in fronts], torso.shoulders)
     span = float(np.linalg.norm(torso.shoulders[1] - torso.shoulders[0]))
+    reach = cfg.reach_to_span * max(span, 0.2)
+    fronts = [f for f in (front_hand(b, depth, intr, shoulder_mid, cfg) for b in front_blobs(mask, depth, torso, cfg))
+              if f is not None and min(float(np.linalg.norm(f.wrist - sh)) for sh in torso.shoulders) <= reach]
+    pick = assign_two([f.wrist for f in fronts], torso.shoulders)
     ahead = np.argwhere((mask & (depth > 0) & (depth < torso.torso_z - cfg.ahead_m))[::2, ::2]) * 2
     ahead_pts = lift_pixels(ahead, depth, intr, cfg.limb_depth_m)
     arms = []
