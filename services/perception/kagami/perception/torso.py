@@ -14,9 +14,13 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
   run of pixels through the neck; the first row whose run is at least ``shoulder_min_width_m``
   wide is the top of the shoulders. The shoulder joints lie ``girdle_r_m`` below it and
   ``girdle_r_m`` inside the run's ends (the shoulder is a rounded cap over the joint). An arm held
-  out sideways makes its side's run too long (over ``max_shoulder_half_m``): that side mirrors
-  the other about the neck column; with both arms out the prior ``prior_shoulder_half_m`` is used.
-* **Neck** = the shoulder line's midpoint on the neck column. **Waist** (the pelvis centre):
+  out sideways makes its side's run too long (over ``max_shoulder_half_m``), and an arm raised or
+  held against the body makes it longer than the other (by over ``shoulder_asym_m``): that side
+  mirrors the other about the neck column (shoulders are symmetric); with both arms out the prior
+  ``prior_shoulder_half_m`` is used.
+* **Midline**: the torso blob's median column over ``chest_m`` below the shoulder line (the chest
+  is symmetric, the neck's run is not when an arm is raised beside the head).
+* **Neck** = the shoulder line's midpoint on the midline. **Waist** (the pelvis centre):
   ``crotch_to_waist_m`` above the crotch (the top of the gap between the legs on the midline)
   when that is within ``waist_below_shoulder_m`` of the shoulder line; else (legs merged in the
   image, no crotch) the prior ``prior_waist_below_m`` below the shoulders, with low confidence.
@@ -50,6 +54,10 @@ class TorsoConfig:
     min_shoulder_half_m: float = 0.08
     max_shoulder_half_m: float = 0.26
     prior_shoulder_half_m: float = 0.19
+    shoulder_asym_m: float = 0.03
+    chest_m: float = 0.25
+    """Shoulders are symmetric about the neck: when the two half widths differ by more than this,
+    the longer side carries an arm (raised, or held against the body) and takes the shorter one."""
     crotch_to_waist_m: float = 0.17
     waist_below_shoulder_m: tuple[float, float] = (0.30, 0.58)
     prior_waist_below_m: float = 0.42
@@ -180,6 +188,7 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
     else:
         shoulder_found = True
     v_s = min(shoulder_top + cfg.girdle_r_m * s, mask.shape[0] - 1)
+    midline = chest_midline(torso, v_s, s, cfg, midline)
     run = run_through(mask[int(round(v_s))], int(round(midline)), slack)
     halves, confs = shoulder_halves(run, midline, s, cfg)
     if not shoulder_found:
@@ -200,6 +209,15 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
         shoulder_px=shoulder_px, midline_u=midline, core=opened, torso_z=torso_z, scale=s)
 
 
+def chest_midline(torso: np.ndarray, v_s: float, s: float, cfg: TorsoConfig, fallback: float) -> float:
+    """The body's midline column: the median column of the torso blob over ``chest_m`` below the
+    shoulder row (an arm raised beside the head widens the neck's run, never the chest); the
+    neck's midline when the blob has no pixels there."""
+    v0 = int(round(v_s))
+    cols = np.nonzero(torso[v0:v0 + max(int(cfg.chest_m * s), 1)])[1]
+    return float(np.median(cols)) if cols.size else fallback
+
+
 def shoulder_halves(run: tuple[int, int] | None, midline: float, s: float,
                     cfg: TorsoConfig) -> tuple[tuple[float, float], tuple[float, float]]:
     """Half shoulder widths (image left, image right; metres) and their confidences from the run
@@ -210,6 +228,10 @@ def shoulder_halves(run: tuple[int, int] | None, midline: float, s: float,
     ext = ((midline - run[0] + 0.5) / s - cfg.girdle_r_m, (run[1] - midline + 0.5) / s - cfg.girdle_r_m)
     ok = [cfg.min_shoulder_half_m <= e <= cfg.max_shoulder_half_m for e in ext]
     if ok[0] and ok[1]:
+        if ext[0] > ext[1] + cfg.shoulder_asym_m:
+            return (ext[1], ext[1]), (0.7, 0.9)
+        if ext[1] > ext[0] + cfg.shoulder_asym_m:
+            return (ext[0], ext[0]), (0.9, 0.7)
         return ext, (0.9, 0.9)
     if ok[0]:
         return (ext[0], ext[0]), (0.9, 0.6)
