@@ -6,7 +6,8 @@ candidates". Two kinds of candidates per arm, given the torso fit (:mod:`.torso`
 
 * **Skeleton endpoint.** The silhouette minus the (slightly dilated) torso and head blobs leaves
   the limbs. The arm of a shoulder is the largest such piece that comes within ``attach_m`` of the
-  shoulder pixel (and not of the other one); where the arm touched the torso the blob took a
+  shoulder pixel (and not of the other one; with none, within ``attach_far_m`` and on its side of the
+  body: an arm hanging against the body, whose upper part the torso blob took); where the arm touched the torso the blob took a
   stretch of it, so pieces within ``chain_gap_m`` of the path's end are joined on. It is thinned (``skimage.morphology.skeletonize``)
   and walked from the skeleton pixel nearest the shoulder; the farthest skeleton pixel along the
   skeleton is the hand's end (spurs are never on the longest path), ``hand_back_m`` back along
@@ -56,6 +57,10 @@ class ArmConfig:
     chain_max: int = 2
     ahead_m: float = 0.05
     attach_m: float = 0.12
+    attach_far_m: float = 0.25
+    """A shoulder with no piece within ``attach_m`` takes the largest piece within this that lies on
+    its side, outside half the shoulder's distance from the midline (an arm hanging against the body:
+    the torso blob took its upper part)."""
     min_arm_m: float = 0.15
     hand_back_m: float = 0.09
     bend_min_m: float = 0.03
@@ -166,6 +171,22 @@ def near_pixel(labels: np.ndarray, n: int, px: tuple[float, float], radius_px: f
     inside = (us - px[0]) ** 2 + (vs - px[1]) ** 2 <= radius_px ** 2
     found = labels[vs[inside], us[inside]]
     return {int(k) for k in np.unique(found) if 0 < k < n}
+
+
+def attached(labels: np.ndarray, n: int, torso: Torso, cfg: ArmConfig) -> list[set[int]]:
+    """Per shoulder (image left, right), the labels of the pieces that reach it: within ``attach_m``,
+    else (none of its own) those within ``attach_far_m`` lying on its side of the body."""
+    s = torso.scale
+    near = [near_pixel(labels, n, px, cfg.attach_m * s) for px in torso.shoulder_px]
+    for side in (0, 1):
+        if near[side] - near[1 - side]:
+            continue
+        px = torso.shoulder_px[side]
+        sign, offset = (-1.0, 1.0)[side], 0.5 * abs(px[0] - torso.midline_u)
+        far = near_pixel(labels, n, px, cfg.attach_far_m * s) - near[1 - side]
+        outside = {k for k in far if sign * (float(np.median(np.nonzero(labels == k)[1])) - torso.midline_u) >= offset}
+        near[side] = near[side] | outside
+    return near
 
 
 def skeleton_path(piece: np.ndarray, shoulder_px: tuple[float, float]) -> np.ndarray | None:
@@ -339,7 +360,7 @@ def find_arms(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, torso: Tors
     """The (image left, image right) arms: skeleton endpoints, then closest-point hands in front."""
     s = torso.scale
     n, labels = limb_pieces(mask, torso, cfg)
-    near = [near_pixel(labels, n, px, cfg.attach_m * s) for px in torso.shoulder_px]
+    near = attached(labels, n, torso, cfg)
     skel: list[SkeletonArm | None] = [None, None]
     for side in (0, 1):
         found = arm_piece(labels, n, side, near, torso, cfg)
