@@ -8,8 +8,10 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
 * **Blobs.** ``M`` is opened with a disc of ``open_radius_m``: limbs, hands and the neck (all
   thinner than the disc) vanish, the torso (with the upper legs) and the head stay. The torso blob
   is the largest piece with every piece of at least a quarter its size (a narrow waist parts chest
-  and pelvis); the head blob is the smaller piece above it nearest its centre column (if the
-  head merged with the torso, the blob's top ``head_fallback_m`` is taken, with low confidence).
+  and pelvis); the head blob is the topmost of the smaller pieces above it near its centre column,
+  and pieces between the head and the torso are the chest (a narrow waist parted it from the
+  pelvis, which is then the largest piece) and join the torso (if the head merged with the torso,
+  the blob's top ``head_fallback_m`` is taken, with low confidence).
 * **Shoulder line.** From the head blob's bottom, rows of ``M`` are scanned downwards following the
   run of pixels through the neck; the first row whose run is at least ``shoulder_min_width_m``
   wide is the top of the shoulders. The shoulder joints lie ``girdle_r_m`` below it and
@@ -140,16 +142,17 @@ def blobs(mask: np.ndarray, radius_px: int, big_fraction: float = 0.25) -> tuple
     top = min(int(stats[k, cv2.CC_STAT_TOP]) for k in big)
     cu = float(np.nonzero(torso)[1].mean())
     min_area = 0.5 * np.pi * radius_px ** 2
-    best, best_du = None, np.inf
-    for j in range(1, n):
-        if j in big or stats[j, cv2.CC_STAT_AREA] < min_area:
-            continue
-        bottom = stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT]
-        du = abs(cents[j][0] - cu)
-        if bottom <= top + 2 * radius_px and cents[j][1] < top and du < 4 * radius_px and du < best_du:
-            best, best_du = j, du
-    head = labels == best if best is not None else None
-    return torso, head, opened.astype(bool)
+    above = [j for j in range(1, n) if j not in big and stats[j, cv2.CC_STAT_AREA] >= min_area
+             and stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT] <= top + 2 * radius_px
+             and cents[j][1] < top and abs(cents[j][0] - cu) < 4 * radius_px]
+    if not above:
+        return torso, None, opened.astype(bool)
+    best = min(above, key=lambda j: int(stats[j, cv2.CC_STAT_TOP]))  # the head is on top
+    head_bottom = stats[best, cv2.CC_STAT_TOP] + stats[best, cv2.CC_STAT_HEIGHT]
+    chest = [j for j in above if j != best and stats[j, cv2.CC_STAT_TOP] >= head_bottom - radius_px]
+    if chest:  # a narrow waist parted the chest from the pelvis: the chest is torso too
+        torso = np.isin(labels, big + chest)
+    return torso, labels == best, opened.astype(bool)
 
 
 def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrinsics,
