@@ -75,9 +75,13 @@ class ArmConfig:
     fore_to_span: float = 0.26 / 0.38
     consistent_m: float = 0.12
     reach_to_span: float = 0.75 / 0.38
-    """Arm-length prior: a hand is at most this many shoulder spans from its shoulder (upper arm +
-    forearm + hand of an average adult, 0.30 + 0.26 + 0.09 m, with slack, over a 0.38 m span); a
-    closest-point candidate farther from both shoulders (a foot stepped forward, a knee) is no hand."""
+    min_reach_m: float = 0.66
+    """Arm-length prior: the hand's end is at most ``max(min_reach_m, reach_to_span * span)`` from
+    its shoulder (upper arm + forearm + hand of an average adult, 0.30 + 0.26 + 0.09 m, with slack,
+    over a 0.38 m shoulder span; at least ``min_reach_m``, as skeletons with narrow shoulders, such
+    as the Bandai clips' 0.20 m, have 0.47 m arms). A closest-point candidate farther from both
+    shoulders (a foot stepped forward, a knee) is no hand; a skeleton path is cut there (it ran on
+    into a leg)."""
 
 
 @dataclass(frozen=True)
@@ -235,14 +239,18 @@ def arm_piece(labels: np.ndarray, n: int, side: int, near: list[set[int]], torso
 
 
 def skeleton_arm(path: np.ndarray, mask: np.ndarray, shoulder: np.ndarray, depth: np.ndarray, intr: Intrinsics,
-                 cfg: ArmConfig) -> SkeletonArm | None:
+                 cfg: ArmConfig, reach_m: float = np.inf) -> SkeletonArm | None:
     """The arm's path lifted to 3-D from the shoulder (its pixels on the silhouette; a bridge
-    has none), with its wrist ``hand_back_m`` before the end; None when shorter than ``min_arm_m``
+    has none), cut where it first gets farther than ``reach_m`` from the shoulder (the arm-length
+    prior), with its wrist ``hand_back_m`` before the end; None when shorter than ``min_arm_m``
     plus that."""
     pts = lift_pixels(path[mask[path[:, 0], path[:, 1]]], depth, intr, cfg.limb_depth_m)
     if len(pts) < 3:
         return None
     pts = np.vstack([shoulder, pts])
+    far = np.flatnonzero(np.linalg.norm(pts - shoulder, axis=1) > reach_m)
+    if far.size:  # the path ran on past the hand (into a leg, along the body): the arm ends at its reach
+        pts = pts[: max(int(far[0]), 1)]
     arc = arc_lengths(pts)
     if arc[-1] < cfg.min_arm_m + cfg.hand_back_m:
         return None
@@ -361,14 +369,14 @@ def find_arms(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, torso: Tors
     s = torso.scale
     n, labels = limb_pieces(mask, torso, cfg)
     near = attached(labels, n, torso, cfg)
+    span = float(np.linalg.norm(torso.shoulders[1] - torso.shoulders[0]))
+    reach = max(cfg.min_reach_m, cfg.reach_to_span * span)
     skel: list[SkeletonArm | None] = [None, None]
     for side in (0, 1):
         found = arm_piece(labels, n, side, near, torso, cfg)
         if found is not None:
-            skel[side] = skeleton_arm(found[1], mask, torso.shoulders[side], depth, intr, cfg)
+            skel[side] = skeleton_arm(found[1], mask, torso.shoulders[side], depth, intr, cfg, reach)
     shoulder_mid = 0.5 * (torso.shoulders[0] + torso.shoulders[1])
-    span = float(np.linalg.norm(torso.shoulders[1] - torso.shoulders[0]))
-    reach = cfg.reach_to_span * max(span, 0.2)
     fronts = [f for f in (front_hand(b, depth, intr, shoulder_mid, cfg) for b in front_blobs(mask, depth, torso, cfg))
               if f is not None and min(float(np.linalg.norm(f.wrist - sh)) for sh in torso.shoulders) <= reach]
     pick = assign_two([f.wrist for f in fronts], torso.shoulders)
