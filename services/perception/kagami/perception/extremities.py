@@ -71,6 +71,10 @@ class ArmConfig:
     wrist_band_m: tuple[float, float] = (0.07, 0.12)
     hand_r_m: float = 0.035
     limb_depth_m: float = 0.04
+    surface_half_px: int = 2
+    surface_pct: float = 20.0
+    """A path pixel's depth: this percentile of the silhouette's returns in a (2 half + 1)² window
+    (flying pixels lie behind the limb)."""
     upper_to_span: float = 0.30 / 0.38
     fore_to_span: float = 0.26 / 0.38
     consistent_m: float = 0.12
@@ -135,6 +139,22 @@ def arc_lengths(points: np.ndarray) -> np.ndarray:
     if len(points) < 2:
         return np.zeros(len(points))
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def surface_z(pix: np.ndarray, depth: np.ndarray, mask: np.ndarray, half: int, q: float) -> np.ndarray:
+    """Per pixel (N, 2) as (v, u): the ``q``-th percentile depth of the silhouette's returns in the
+    (2 half + 1)² window around it, 0 where it has none. Flying pixels at a limb's edges (and at a
+    thin arm's tip) lie *behind* the surface, mixed with the room, never in front: a low percentile
+    reads the limb's own surface."""
+    h, w = depth.shape
+    off = np.arange(-half, half + 1)
+    vv = np.clip(pix[:, 0, None, None] + off[None, :, None], 0, h - 1)
+    uu = np.clip(pix[:, 1, None, None] + off[None, None, :], 0, w - 1)
+    z = depth[vv, uu].reshape(len(pix), -1)
+    z = np.sort(np.where(mask[vv, uu].reshape(len(pix), -1) & (z > 0), z, np.inf), axis=1)
+    count = np.isfinite(z).sum(axis=1)
+    pick = z[np.arange(len(pix)), np.floor(q / 100.0 * np.maximum(count - 1, 0)).astype(int)]
+    return np.where(count > 0, pick, 0.0)
 
 
 def lift_pixels(pix: np.ndarray, depth: np.ndarray, intr: Intrinsics, behind: float) -> np.ndarray:
@@ -244,7 +264,10 @@ def skeleton_arm(path: np.ndarray, mask: np.ndarray, shoulder: np.ndarray, depth
     has none), cut where it first gets farther than ``reach_m`` from the shoulder (the arm-length
     prior), with its wrist ``hand_back_m`` before the end; None when shorter than ``min_arm_m``
     plus that."""
-    pts = lift_pixels(path[mask[path[:, 0], path[:, 1]]], depth, intr, cfg.limb_depth_m)
+    on = path[mask[path[:, 0], path[:, 1]]]
+    z = surface_z(on, depth, mask, cfg.surface_half_px, cfg.surface_pct)
+    keep = z > 0
+    pts = intr.back_project(on[keep, 1], on[keep, 0], z[keep] + cfg.limb_depth_m)
     if len(pts) < 3:
         return None
     pts = np.vstack([shoulder, pts])
