@@ -82,38 +82,42 @@ def clean_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def floor_mask(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig) -> np.ndarray:
-    """Pixels less than ``floor_clear_m`` above the fitted floor plane (all False when none is found)."""
+    """Pixels less than ``floor_clear_m`` above the fitted floor plane (all False when none is found).
+
+    RANSAC with every hypothesis at once: ``floor_iterations`` seeded triplets of the sparse grid
+    give plane normals ``n`` (pointing up); those within ``floor_max_tilt_deg`` of up are counted
+    against all samples in one matrix product and the best is kept. A pixel's height above the
+    plane ``n·p + d`` with ``p = z (x̂, ŷ, 1)`` is ``z (n_x x̂ + n_y ŷ + n_z) + d``, ``x̂ = (u - cx)/fx``,
+    ``ŷ = (v - cy)/fy``: a row term plus a column term, no point cloud is built."""
     h, w = depth.shape
     top = int(h * (1.0 - cfg.floor_rows))
     vs, us = np.mgrid[top:h:3, 0:w:4]
     z = depth[vs, us]
     ok = z > 0
+    none = np.zeros_like(depth, dtype=bool)
     if ok.sum() < 30:
-        return np.zeros_like(depth, dtype=bool)
+        return none
     pts = intr.back_project(us[ok], vs[ok], z[ok])
     rng = np.random.default_rng(0)
-    up = np.array([0.0, -1.0, 0.0])
-    cos_tilt = math.cos(math.radians(cfg.floor_max_tilt_deg))
-    best_n, best_d, best_count = None, 0.0, 0
-    for _ in range(cfg.floor_iterations):
-        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-9:
-            continue
-        n = n / norm
-        if n @ up < 0:
-            n = -n
-        if n @ up < cos_tilt:
-            continue
-        d = -float(n @ a)
-        count = int((np.abs(pts @ n + d) < cfg.floor_inlier_m).sum())
-        if count > best_count:
-            best_n, best_d, best_count = n, d, count
-    if best_n is None or best_count < cfg.floor_min_inliers * len(pts):
-        return np.zeros_like(depth, dtype=bool)
-    cloud = intr.point_cloud(depth)
-    height = cloud @ best_n + best_d
+    tri = pts[rng.integers(0, len(pts), size=(cfg.floor_iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    good = norm > 1e-9
+    n = n[good] / norm[good, None]
+    n *= np.where(n[:, 1] > 0, -1.0, 1.0)[:, None]  # up is -y in the optical frame
+    up_ok = -n[:, 1] >= math.cos(math.radians(cfg.floor_max_tilt_deg))
+    n, a = n[up_ok], tri[good][up_ok, 0]
+    if len(n) == 0:
+        return none
+    d = -np.einsum("ij,ij->i", n, a)
+    counts = (np.abs(pts @ n.T + d) < cfg.floor_inlier_m).sum(axis=0)
+    best = int(np.argmax(counts))
+    if counts[best] < cfg.floor_min_inliers * len(pts):
+        return none
+    nb, db = n[best], float(d[best])
+    col = (nb[0] * (np.arange(w) - intr.cx) / intr.fx).astype(np.float32)
+    row = (nb[1] * (np.arange(h) - intr.cy) / intr.fy + nb[2]).astype(np.float32)
+    height = depth * (row[:, None] + col[None, :]) + np.float32(db)
     return (depth > 0) & (height < cfg.floor_clear_m)
 
 
