@@ -26,6 +26,7 @@ import numpy as np
 
 from kagami.protocol import HUMAN_KEYPOINTS
 
+from .crop import crop_to
 from .extremities import Arm, ArmConfig, find_arms
 from .pinhole import Intrinsics
 from .segment import SegmentConfig, segment_person
@@ -43,6 +44,9 @@ class DetectorConfig:
     arms: ArmConfig = field(default_factory=ArmConfig)
     mirrored: bool = False
     """True when the image is mirrored (the person's left on the image left)."""
+    crop_margin_px: int = 16
+    """The steps after segmentation run on the silhouette's bounding box grown by this (more than
+    the torso opening's radius, about 8 px for a person at 2.4 m in a 320x240 frame)."""
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,9 @@ def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = Detec
     seg = segment_person(d, intr, cfg.segment)
     if not seg.found:
         return nothing(seg.reason)
-    torso = fit_torso(seg.mask, seg.depth, seg.median_m, intr, cfg.torso)
+    box = crop_to(seg.mask, intr, cfg.crop_margin_px)
+    mask, depth, intr = box.take(seg.mask), box.take(seg.depth), box.intrinsics
+    torso = fit_torso(mask, depth, seg.median_m, intr, cfg.torso)
     if torso is None:
         return nothing("no torso in the silhouette (too thin for a person)")
-    return assemble(torso, find_arms(seg.mask, seg.depth, intr, torso, cfg.arms), cfg.mirrored)
+    return assemble(torso, find_arms(mask, depth, intr, torso, cfg.arms), cfg.mirrored)
