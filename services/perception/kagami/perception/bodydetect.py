@@ -20,7 +20,7 @@ over time is :mod:`.bodytrack`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -60,6 +60,9 @@ class BodyDetection:
     reason: str = ""
     hand_source: tuple[str, str] = ("", "")
     names: tuple[str, ...] = HUMAN_KEYPOINTS
+    silhouette: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(H, W) bool: the demonstrator's pixels in the frame (None when nobody was found); what a
+    :class:`~.background.BackgroundModel` must not learn."""
 
     @property
     def found(self) -> np.ndarray:
@@ -102,13 +105,15 @@ def assemble(torso: Torso, arms: tuple[Arm, Arm], mirrored: bool) -> BodyDetecti
     return BodyDetection(pts, conf, "", (arms[left].source, arms[right].source))
 
 
-def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = DetectorConfig()) -> BodyDetection:
-    """The nine keypoints of the demonstrator in one z-depth image (metres, 0 = no return)."""
+def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = DetectorConfig(),
+                background: np.ndarray | None = None) -> BodyDetection:
+    """The nine keypoints of the demonstrator in one z-depth image (metres, 0 = no return);
+    ``background``: the empty scene's depth (:class:`~.background.BackgroundModel`), or None."""
     try:
         d = np.asarray(depth, dtype=np.float32)
     except (TypeError, ValueError) as exc:
         return nothing(f"depth image is not numeric ({exc})")
-    seg = segment_person(d, intr, cfg.segment)
+    seg = segment_person(d, intr, cfg.segment, background)
     if not seg.found:
         return nothing(seg.reason)
     box = crop_to(seg.mask, intr, cfg.crop_margin_px)
@@ -116,4 +121,4 @@ def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = Detec
     torso = fit_torso(mask, depth, seg.median_m, intr, cfg.torso)
     if torso is None:
         return nothing("no torso in the silhouette (too thin for a person)")
-    return assemble(torso, find_arms(mask, depth, intr, torso, cfg.arms), cfg.mirrored)
+    return replace(assemble(torso, find_arms(mask, depth, intr, torso, cfg.arms), cfg.mirrored), silhouette=seg.mask)

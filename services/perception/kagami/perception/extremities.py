@@ -6,9 +6,13 @@ candidates". Two kinds of candidates per arm, given the torso fit (:mod:`.torso`
 
 * **Skeleton endpoint.** The silhouette minus the (slightly dilated) torso and head blobs leaves
   the limbs. The arm of a shoulder is the largest such piece that comes within ``attach_m`` of the
-  shoulder pixel (and not of the other one; with none, within ``attach_far_m`` and on its side of the
-  body: an arm hanging against the body, whose upper part the torso blob took); where the arm touched the torso the blob took a
-  stretch of it, so pieces within ``chain_gap_m`` of the path's end are joined on. It is thinned (``skimage.morphology.skeletonize``)
+  shoulder pixel (and not of the other one; with none, within ``attach_far_m`` and on its side of
+  the body: an arm hanging against the body, whose upper part the torso blob took); where the arm
+  touched the torso the blob took a stretch of it, so pieces within ``chain_gap_m`` of the path's
+  end are joined on (unless the path already spans ``complete_m``, a whole arm: a hanging hand
+  beside a thigh piece). It is thinned (``skimage.morphology.skeletonize``), cut where it gets
+  farther from the shoulder than the arm's reach (the arm-length prior, ``min_reach_m``,
+  ``reach_to_span``), lifted to 3-D at a low percentile of the depth around each pixel,
   and walked from the skeleton pixel nearest the shoulder; the farthest skeleton pixel along the
   skeleton is the hand's end (spurs are never on the longest path), ``hand_back_m`` back along
   the path is the wrist. The **elbow** is the path point farthest from the shoulder–wrist chord
@@ -55,6 +59,9 @@ class ArmConfig:
     below it; the knees about 0.9 m): the legs below are no limb piece."""
     chain_gap_m: float = 0.10
     chain_max: int = 2
+    complete_m: float = 0.50
+    """A path whose end is this far from the shoulder in the image is a whole arm (0.56-0.65 m
+    from shoulder to the hand's end in the clips): no piece is joined on beyond it."""
     ahead_m: float = 0.05
     attach_m: float = 0.12
     attach_far_m: float = 0.25
@@ -240,10 +247,13 @@ def arm_piece(labels: np.ndarray, n: int, side: int, near: list[set[int]], torso
     used = {max(areas, key=areas.get)}
     piece = labels == next(iter(used))
     path = skeleton_path(piece, torso.shoulder_px[side])
+    sh = torso.shoulder_px[side]
     for _ in range(cfg.chain_max):
         if path is None:
             return None
         tip = (float(path[-1, 1]), float(path[-1, 0]))
+        if np.hypot(tip[0] - sh[0], tip[1] - sh[1]) >= cfg.complete_m * torso.scale:
+            break  # a whole arm already: what lies beyond its hand (a thigh) is not joined on
         nxt = near_pixel(labels, n, tip, cfg.chain_gap_m * torso.scale) - used - near[1 - side]
         if not nxt:
             break

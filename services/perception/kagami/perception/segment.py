@@ -20,9 +20,11 @@ camera. This module finds it, with no learned model and no background image:
    removes flying pixels towards the background and anything touching the person in the image
    but well behind them.
 
-No background model is kept (the room is removed by the range gate and the floor plane); a
-static-background model would help with furniture at the person's distance and is left for a
-live-camera source.
+5. **Background model** (optional, :mod:`.background`): given the empty scene's depth per pixel,
+   pixels less than ``background_margin_m`` nearer than it are dropped with the range gate (before
+   step 4 labels the components), so furniture at the person's distance (a chair touching them in the image) is not
+   part of the silhouette. Without one, such furniture stays (the range gate and the floor plane
+   remove only the room behind the person and the floor).
 
 Pure numpy + OpenCV; no Zenoh.
 """
@@ -57,6 +59,8 @@ class SegmentConfig:
     max_height_m: float = 2.6
     ahead_m: float = 1.2
     behind_m: float = 0.45
+    background_margin_m: float = 0.10
+    """With a background model: pixels less than this nearer than the empty scene are background."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,18 @@ def clean_depth(depth: np.ndarray) -> np.ndarray:
     d = np.asarray(depth, dtype=np.float32)
     d = np.where(np.isfinite(d) & (d > 0), d, np.float32(0.0)).astype(np.float32)
     return cv2.medianBlur(d, 3)
+
+
+def foreground(depth: np.ndarray, background: np.ndarray | None, margin_m: float) -> np.ndarray:
+    """Pixels with a return that are ``margin_m`` nearer than ``background`` (or where it is 0,
+    unknown); every pixel with a return when there is no background model."""
+    has = depth > 0
+    if background is None:
+        return has
+    if background.shape != depth.shape:
+        raise ValueError(f"background is {background.shape[1]}x{background.shape[0]}, "
+                         f"the frame {depth.shape[1]}x{depth.shape[0]}")
+    return has & ((background <= 0) | (depth < background - margin_m))
 
 
 def floor_mask(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig) -> np.ndarray:
@@ -142,8 +158,10 @@ def pick_component(mask: np.ndarray, depth: np.ndarray, fx: float, cfg: SegmentC
     return None
 
 
-def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = SegmentConfig()) -> Segmentation:
-    """The demonstrator's silhouette in ``depth`` (H, W z-depth, metres; see the module rules)."""
+def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = SegmentConfig(),
+                   background: np.ndarray | None = None) -> Segmentation:
+    """The demonstrator's silhouette in ``depth`` (H, W z-depth, metres; see the module rules);
+    ``background`` (H, W metres, 0 = unknown; :mod:`.background`) removes the empty scene first."""
     d = np.asarray(depth)
     empty = np.zeros(d.shape[:2] if d.ndim >= 2 else (0, 0), dtype=bool)
     if d.ndim != 2 or d.size == 0:
@@ -154,7 +172,12 @@ def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = Seg
     clean = clean_depth(d)
     if not (clean > 0).any():
         return Segmentation(empty, clean, 0.0, "no depth returns in the frame")
+    if background is not None and background.shape != clean.shape:
+        return Segmentation(empty, clean, 0.0, f"background model is {background.shape[1]}x{background.shape[0]}, "
+                                               f"the frame {clean.shape[1]}x{clean.shape[0]}")
     gated = (clean >= cfg.near_m) & (clean <= cfg.far_m) & ~floor_mask(clean, intr, cfg)
+    if background is not None:
+        gated &= foreground(clean, background, cfg.background_margin_m)
     gated = cv2.morphologyEx(gated.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
     comp = pick_component(gated, clean, intr.fx, cfg)
     if comp is None:
