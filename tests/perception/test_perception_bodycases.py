@@ -115,7 +115,7 @@ def test_a_foot_stepped_towards_the_camera_is_no_hand(idle) -> None:
 
 def test_background_learning_is_a_per_pixel_median_and_the_person_is_never_learnt() -> None:
     frames = np.array([[[2.0, 0.0, 3.0]], [[2.2, 0.0, 0.0]], [[9.0, 1.0, 0.0]]], np.float32)
-    assert learnt(frames).tolist() == [[2.2, 0.0, 0.0]]  # median; unknown where under half saw a return
+    assert np.allclose(learnt(frames), [[2.2, 0.0, 0.0]])  # median; unknown where under half saw a return
     model = BackgroundModel(BackgroundConfig(learn_frames=1, step_m=0.01, guard_px=0))
     assert model.background is None and model.foreground(np.ones((2, 2), np.float32)).all()
     model.update(np.full((2, 2), 3.0, np.float32))
