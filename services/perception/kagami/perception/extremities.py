@@ -175,19 +175,21 @@ def lift_pixels(pix: np.ndarray, depth: np.ndarray, intr: Intrinsics, behind: fl
 def limb_pieces(mask: np.ndarray, torso: Torso, cfg: ArmConfig) -> tuple[int, np.ndarray]:
     """Connected pieces of the silhouette outside the dilated torso and head blobs, outside a band
     of ``midline_band_m`` about the midline and outside the strip above the shoulders between them
-    (the neck and the shoulders' tops, which would join the two arms), and above ``max_below_m``
-    under the shoulders (the legs): (count, labels)."""
+    (the neck and the shoulders' tops, which would join the two arms) — both only up to the top of
+    the head (a hand raised over the head is kept) —, and above ``max_below_m`` under the shoulders
+    (the legs): (count, labels)."""
     m = cfg.core_margin_px
     grown = cv2.dilate(torso.core.astype(np.uint8), np.ones((2 * m + 1, 2 * m + 1), np.uint8)).astype(bool)
     rest = mask & ~grown
     half = cfg.midline_band_m * torso.scale
-    rest[:, max(int(np.floor(torso.midline_u - half)), 0):max(int(np.ceil(torso.midline_u + half)) + 1, 0)] = False
+    above = max(int(torso.head_top_v) - 1, 0)  # above the head: only raised arms, nothing to part
+    rest[above:, max(int(np.floor(torso.midline_u - half)), 0):max(int(np.ceil(torso.midline_u + half)) + 1, 0)] = False
     (ul, vl), (ur, _) = torso.shoulder_px
     inset = cfg.girdle_inset_m * torso.scale
     v_top = int(np.ceil(vl + cfg.girdle_r_m * torso.scale))
     u0, u1 = int(np.floor(ul + inset)), int(np.ceil(ur - inset)) + 1
-    if u1 > u0 and v_top > 0:
-        rest[:v_top, max(u0, 0):max(u1, 0)] = False
+    if u1 > u0 and v_top > above:
+        rest[above:v_top, max(u0, 0):max(u1, 0)] = False
     rest[max(int(vl + cfg.max_below_m * torso.scale), 0):, :] = False
     n, labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
     return n, labels

@@ -13,8 +13,9 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
   pelvis, which is then the largest piece) and join the torso (if the head merged with the torso,
   the blob's top ``head_fallback_m`` is taken, with low confidence).
 * **Shoulder line.** From the head blob's bottom, rows of ``M`` are scanned downwards following the
-  run of pixels through the neck; the first row whose run is at least ``shoulder_min_width_m``
-  wide is the top of the shoulders. The shoulder joints lie ``girdle_r_m`` below it and
+  run of pixels through the neck (its centre, while the run is at most ``neck_max_m`` wide); the
+  first row whose run reaches ``shoulder_min_half_m`` on *both* sides of the neck's centre
+  is the top of the shoulders (an upper arm raised beside the head widens one side only). The shoulder joints lie ``girdle_r_m`` below it and
   ``girdle_r_m`` inside the run's ends (the shoulder is a rounded cap over the joint). An arm held
   out sideways makes its side's run too long (over ``max_shoulder_half_m``), and an arm raised or
   held against the body makes it longer than the other (by over ``shoulder_asym_m``): that side
@@ -51,7 +52,9 @@ class TorsoConfig:
     open_radius_m: float = 0.075
     head_fallback_m: float = 0.20
     shoulder_min_width_m: float = 0.25
+    shoulder_min_half_m: float = 0.11
     shoulder_scan_m: float = 0.40
+    neck_max_m: float = 0.16
     girdle_r_m: float = 0.055
     min_shoulder_half_m: float = 0.08
     max_shoulder_half_m: float = 0.26
@@ -93,6 +96,8 @@ class Torso:
     core: np.ndarray
     torso_z: float
     scale: float
+    head_top_v: float = 0.0
+    """Image row of the head blob's top (0: no head blob found; rows above it hold only raised arms)."""
 
 
 def disc(radius_px: int) -> np.ndarray:
@@ -168,11 +173,11 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
     if head is not None:
         hv, hu = np.nonzero(head)
         head_uv = (float(hu.mean()), float(hv.mean()))
-        head_conf, scan_from = 0.9, int(hv.max())
+        head_conf, scan_from, head_top = 0.9, int(hv.max()), float(hv.min())
     else:
         band = vs <= top + cfg.head_fallback_m * s
         head_uv = (float(us[band].mean()), float(vs[band].mean()))
-        head_conf, scan_from = 0.3, top
+        head_conf, scan_from, head_top = 0.3, top, 0.0
     col = int(round(head_uv[0]))
     slack = max(int(0.05 * s), 2)
     midline = float(col)
@@ -181,11 +186,12 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
         run = run_through(mask[v], col, slack)
         if run is None:
             continue
-        if run[1] - run[0] + 1 >= cfg.shoulder_min_width_m * s:
-            shoulder_top = v
+        if min(midline - run[0], run[1] - midline) + 0.5 >= cfg.shoulder_min_half_m * s:
+            shoulder_top = v  # wide on both sides (an arm raised beside the head widens one only)
             break
-        midline = 0.5 * (run[0] + run[1])
-        col = int(round(midline))
+        if run[1] - run[0] + 1 <= cfg.neck_max_m * s:  # follow the neck, not a neck joined to an arm
+            midline = 0.5 * (run[0] + run[1])
+            col = int(round(midline))
     if shoulder_top is None:
         shoulder_top, shoulder_found = top, False
     else:
@@ -209,7 +215,8 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
         shoulders=(lift(*shoulder_px[0], cfg.shoulder_depth_m), lift(*shoulder_px[1], cfg.shoulder_depth_m)),
         waist=lift(midline, waist_v, cfg.waist_depth_m),
         head_conf=head_conf, neck_conf=0.8 if shoulder_found else 0.3, shoulder_conf=confs, waist_conf=waist_conf,
-        shoulder_px=shoulder_px, midline_u=midline, core=opened, torso_z=torso_z, scale=s)
+        shoulder_px=shoulder_px, midline_u=midline, core=opened, torso_z=torso_z, scale=s,
+        head_top_v=head_top)
 
 
 def chest_midline(torso: np.ndarray, v_s: float, s: float, cfg: TorsoConfig, fallback: float) -> float:
