@@ -71,6 +71,9 @@ class ArmConfig:
     min_arm_m: float = 0.15
     hand_back_m: float = 0.09
     bend_min_m: float = 0.03
+    bend_range: tuple[float, float] = (0.3, 0.8)
+    """The bend is looked for only this far along the path (fractions of its length): the kink
+    from the shoulder joint to a limb piece that starts lower down is no elbow."""
     upper_ratio: float = 0.54
     front_m: float = 0.15
     front_min_area_m2: float = 0.0015
@@ -305,10 +308,12 @@ def elbow_on_path(points: np.ndarray, wrist_index: int, cfg: ArmConfig) -> tuple
     rel = seg - a
     t = rel @ chord / length
     dev = np.linalg.norm(rel - np.outer(t / length, chord), axis=1)
+    arc = arc_lengths(seg)
+    lo, hi = cfg.bend_range
+    dev[(arc < lo * arc[-1]) | (arc > hi * arc[-1])] = 0.0  # an elbow is mid-arm, not the path's start
     k = int(np.argmax(dev))
     if dev[k] >= cfg.bend_min_m:
         return seg[k], 0.8
-    arc = arc_lengths(seg)
     return seg[int(np.searchsorted(arc, cfg.upper_ratio * arc[-1]))], 0.6
 
 
