@@ -97,7 +97,7 @@ class Torso:
     torso_z: float
     scale: float
     head_top_v: float = 0.0
-    """Image row of the head blob's top (0: no head blob found; rows above it hold only raised arms)."""
+    """Image row of the top of the head (the head blob's, else the torso blob's; rows above it hold only raised arms)."""
 
 
 def disc(radius_px: int) -> np.ndarray:
@@ -177,7 +177,7 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
     else:
         band = vs <= top + cfg.head_fallback_m * s
         head_uv = (float(us[band].mean()), float(vs[band].mean()))
-        head_conf, scan_from, head_top = 0.3, top, 0.0
+        head_conf, scan_from, head_top = 0.3, top, float(top)
     col = int(round(head_uv[0]))
     slack = max(int(0.05 * s), 2)
     midline = float(col)
