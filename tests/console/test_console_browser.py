@@ -14,14 +14,16 @@ from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointState, LoopStats, ServoCommand,
-                             ServoStatus, SourceControl)
+import numpy as np
+
+from kagami.protocol import (HUMAN_KEYPOINTS, BodyKeypoints, DepthImage, ExternalWrench, HandCommand, JointState,
+                             LoopStats, ServoCommand, ServoStatus, SourceControl)
 
 CHROMIUM = Path("/usr/bin/chromium")
 HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(360)
 
 
 class StandInServo:
@@ -140,6 +142,45 @@ def robot_controls(page, bus_out: dict) -> None:
     assert push.body == "arm_left_7_link" and push.force == [-40.0, 0.0, 0.0] and push.duration_s == 0.5
 
 
+def depth_frames(bus, stop: threading.Event) -> None:
+    """A depth camera at 15 Hz (a box person at 2.5 m before a wall at 4 m) and the keypoints
+    detected in each frame (header.origin = the frame's header), as camera and detector publish them."""
+    cam = bus.publisher("sensor/depth", DepthImage)
+    det = bus.publisher("perception/depth/keypoints", BodyKeypoints)
+    depth = np.full((240, 320), 4.0, np.float32)
+    depth[60:220, 130:190] = 2.5
+    fx = fy = 260.0
+    cx, cy = 159.5, 119.5
+    pts = [[(u - cx) * 2.5 / fx, (v - cy) * 2.5 / fy, 2.5] for u, v in
+           [(160, 70), (160, 95), (185, 100), (135, 100), (195, 140), (125, 140), (200, 175), (120, 175), (160, 160)]]
+    while not stop.wait(1 / 15):
+        img = DepthImage.from_array(cam.header(), depth, fx=fx, fy=fy, cx=cx, cy=cy)
+        cam.put(img)
+        det.put(BodyKeypoints(header=det.header(img.header.trace()), names=list(HUMAN_KEYPOINTS), points=pts,
+                              confidence=[1.0] * 9, frame="depth_camera"))
+
+
+def depth_view(page, bus, artifacts_dir: Path) -> None:
+    """Depth tab: 'no depth camera' until frames come, then the picture with its keypoints, and
+    'no depth camera' again once they stop."""
+    page.get_by_role("tab", name="Depth").click()
+    page.locator('.depth-note[data-depth="none"]').wait_for(timeout=20_000)
+    stop = threading.Event()
+    feeder = threading.Thread(target=depth_frames, args=(bus, stop), daemon=True)
+    feeder.start()
+    try:
+        live = page.locator('.depth-note[data-depth="live"]')
+        live.wait_for(timeout=30_000)
+        page.get_by_text("9/9 keypoints").wait_for(timeout=30_000)
+        page.locator("img").first.wait_for(timeout=10_000)
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(artifacts_dir / "console-depth.png"))
+    finally:
+        stop.set()
+        feeder.join(5)
+    page.locator('.depth-note[data-depth="none"]').wait_for(timeout=20_000)
+
+
 def second_browser(browser, url: str, first, pages: list) -> None:
     """Another browser (its own chromium process) watching at the same time sees the same state."""
     page = browser.new_page(viewport={"width": 800, "height": 600})
@@ -176,6 +217,8 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
                 operate(browser, url, servo, artifacts_dir, pages)
                 robot_controls(pages[0], bus_out)
                 print(f"robot controls done at {time.monotonic() - t_start:.1f} s", flush=True)
+                depth_view(pages[0], bus, artifacts_dir)
+                print(f"depth view done at {time.monotonic() - t_start:.1f} s", flush=True)
                 # two browser processes: pages of one chromium share its software GPU and starve
                 other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
                 second_browser(other, url, pages[0], pages)
