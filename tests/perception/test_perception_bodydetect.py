@@ -166,3 +166,26 @@ def test_shared_wave_clip_hands_near_the_truth() -> None:
         near += det.both_hands and max(hand_errors(det, f)) < HAND_TOL_M
     assert score.swaps == 0, score.line()
     assert near >= 0.6 * len(frames), score.line()
+
+
+def test_tracker_follows_hands_crossing_fast_at_one_height_by_their_motion() -> None:
+    """Both hands at the same height and depth cross at 2 m/s: at the crossing the last positions
+    cannot tell them apart, their predicted positions (constant velocity) can."""
+    tracker = BodyTracker()
+    for k in range(19):
+        x = 0.3 - (2.0 / 30.0) * k + 0.01  # never exactly equal
+        true_left, true_right = (x, 0.0, 2.0), (-x, 0.0, 2.0)
+        by_side = (true_left, true_right) if x >= 0 else (true_right, true_left)
+        out = tracker.update(_det(*by_side), t=k / 30.0)
+        assert np.allclose(out.point("left_wrist"), true_left), k
+        assert np.allclose(out.point("right_wrist"), true_right), k
+        assert out.confidence[INDEX["left_wrist"]] == pytest.approx(0.9)  # moving fast is not a jump
+
+
+def test_tracker_lowers_the_confidence_of_a_hand_that_jumps_against_its_motion() -> None:
+    tracker = BodyTracker()
+    for k in range(6):  # the right hand rises steadily at 1 m/s
+        out = tracker.update(_det((0.3, 0.0, 2.0), (-0.3, -k / 30.0, 2.0)), t=k / 30.0)
+    assert out.confidence[INDEX["right_wrist"]] == pytest.approx(0.9)
+    out = tracker.update(_det((0.3, 0.0, 2.0), (-0.3, 0.5, 2.0)), t=6 / 30.0)  # 0.7 m off its path at once
+    assert 0 < out.confidence[INDEX["right_wrist"]] < 0.9 and out.point("right_wrist")[1] == 0.5  # not moved
