@@ -12,7 +12,7 @@ from kagami.perception.bodydetect import INDEX, detect_body
 from kagami.perception.bodyscore import Score
 from kagami.perception.bodytrack import BodyTracker
 from kagami.perception.depthsim import DepthFrame, render_clip, render_synthetic
-from kagami.perception.segment import clean_depth, segment_person
+from kagami.perception.segment import clean_depth, foreground, segment_person
 from support.harness import shared_data
 
 WALL_M = 3.6
@@ -128,6 +128,7 @@ def test_background_learning_is_a_per_pixel_median_and_the_person_is_never_learn
     assert bg[1, 1] == 3.0  # no return: nothing learnt
     fg = model.foreground(np.array([[2.85, 2.95], [0.0, 1.0]], np.float32))
     assert fg.tolist() == [[True, False], [False, True]]
+    assert foreground(np.ones((1, 2), np.float32), np.array([[np.nan, 0.0]], np.float32), 0.1).all()  # unknown
     model.update(np.ones((3, 3), np.float32))  # another camera size: learning restarts
     assert model.ready and model.background.shape == (3, 3)
     with pytest.raises(ValueError):

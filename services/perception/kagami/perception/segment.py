@@ -86,15 +86,15 @@ def clean_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def foreground(depth: np.ndarray, background: np.ndarray | None, margin_m: float) -> np.ndarray:
-    """Pixels with a return that are ``margin_m`` nearer than ``background`` (or where it is 0,
-    unknown); every pixel with a return when there is no background model."""
+    """Pixels with a return that are ``margin_m`` nearer than ``background`` (or where it is 0 or
+    not finite: unknown); every pixel with a return when there is no background model."""
     has = depth > 0
     if background is None:
         return has
     if background.shape != depth.shape:
         raise ValueError(f"background is {background.shape[1]}x{background.shape[0]}, "
                          f"the frame {depth.shape[1]}x{depth.shape[0]}")
-    return has & ((background <= 0) | (depth < background - margin_m))
+    return has & (~(background > 0) | (depth < background - margin_m))  # NaN counts as unknown
 
 
 def floor_mask(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig) -> np.ndarray:
