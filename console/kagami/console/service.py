@@ -44,7 +44,8 @@ class ConsoleConfig:
     push_right: str = opt("arm_right_7_link", "body pushed by 'Push the arm' (right)")
     clips: tuple[str, ...] = opt((), "BVH clips offered for the bvh motion source (comma-separated; empty: free text)")
     depth_hz: float = opt(5.0, "depth view update rate (at most 10 Hz; 0: no depth view)")
-    depth_width: int = opt(160, "depth view width in pixels (frames are downsampled by an integer step to at most this)")
+    depth_width: int = opt(160, "depth view width in pixels (frames are downsampled by an integer step to "
+                                "at most this)")
     depth_near_m: float = opt(0.5, "depth view colour range: nearest depth (red)")
     depth_far_m: float = opt(4.5, "depth view colour range: farthest depth (blue)")
 

@@ -187,7 +187,8 @@ class ConsoleUi:
     @staticmethod
     def _depth_note(seen: bool, text: str) -> str:
         if not seen:
-            return '<div class="depth-note" data-depth="none" style="font-size:0.85em;color:#868e96">no depth camera</div>'
+            return ('<div class="depth-note" data-depth="none" style="font-size:0.85em;color:#868e96">'
+                    'no depth camera</div>')
         return (f'<div class="depth-note" data-depth="live" style="font-size:0.8em;color:#495057">'
                 f'{render.escape(text)}</div>')
 

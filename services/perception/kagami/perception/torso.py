@@ -14,13 +14,13 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
   the blob's top ``head_fallback_m`` is taken, with low confidence).
 * **Shoulder line.** From the head blob's bottom, rows of ``M`` are scanned downwards following the
   run of pixels through the neck (its centre, while the run is at most ``neck_max_m`` wide); the
-  first row whose run reaches ``shoulder_min_half_m`` on *both* sides of the neck's centre
-  is the top of the shoulders (an upper arm raised beside the head widens one side only). The shoulder joints lie ``girdle_r_m`` below it and
-  ``girdle_r_m`` inside the run's ends (the shoulder is a rounded cap over the joint). An arm held
-  out sideways makes its side's run too long (over ``max_shoulder_half_m``), and an arm raised or
-  held against the body makes it longer than the other (by over ``shoulder_asym_m``): that side
-  mirrors the other about the neck column (shoulders are symmetric); with both arms out the prior
-  ``prior_shoulder_half_m`` is used.
+  first row whose run reaches ``shoulder_min_half_m`` on *both* sides of the neck's centre is the
+  top of the shoulders (an upper arm raised beside the head widens one side only). The shoulder
+  joints lie ``girdle_r_m`` below it and ``girdle_r_m`` inside the run's ends (the shoulder is a
+  rounded cap over the joint). An arm held out sideways makes its side's run too long (over
+  ``max_shoulder_half_m``), and an arm raised or held against the body makes it longer than the
+  other (by over ``shoulder_asym_m``): that side mirrors the other about the midline (shoulders
+  are symmetric); with both arms out the prior ``prior_shoulder_half_m`` is used.
 * **Midline**: the torso blob's median column over ``chest_m`` below the shoulder line (the chest
   is symmetric, the neck's run is not when an arm is raised beside the head).
 * **Neck** = the shoulder line's midpoint on the midline. **Waist** (the pelvis centre):
@@ -51,7 +51,6 @@ class TorsoConfig:
 
     open_radius_m: float = 0.075
     head_fallback_m: float = 0.20
-    shoulder_min_width_m: float = 0.25
     shoulder_min_half_m: float = 0.11
     shoulder_scan_m: float = 0.40
     neck_max_m: float = 0.16
@@ -60,9 +59,10 @@ class TorsoConfig:
     max_shoulder_half_m: float = 0.26
     prior_shoulder_half_m: float = 0.19
     shoulder_asym_m: float = 0.03
+    """Shoulders are symmetric about the midline: when the two half widths differ by more than
+    this, the longer side carries an arm (raised, or held against the body) and takes the shorter."""
     chest_m: float = 0.25
-    """Shoulders are symmetric about the neck: when the two half widths differ by more than this,
-    the longer side carries an arm (raised, or held against the body) and takes the shorter one."""
+    """The midline is the torso blob's median column over this far below the shoulder line."""
     crotch_to_waist_m: float = 0.17
     waist_below_shoulder_m: tuple[float, float] = (0.30, 0.58)
     prior_waist_below_m: float = 0.42
