@@ -6,8 +6,13 @@ candidates". Two kinds of candidates per arm, given the torso fit (:mod:`.torso`
 
 * **Skeleton endpoint.** The silhouette minus the (slightly dilated) torso and head blobs leaves
   the limbs. The arm of a shoulder is the largest such piece that comes within ``attach_m`` of the
-  shoulder pixel (and not of the other one); where the arm touched the torso the blob took a
-  stretch of it, so pieces within ``chain_gap_m`` of the path's end are joined on. It is thinned (``skimage.morphology.skeletonize``)
+  shoulder pixel (and not of the other one; with none, within ``attach_far_m`` and on its side of
+  the body: an arm hanging against the body, whose upper part the torso blob took); where the arm
+  touched the torso the blob took a stretch of it, so pieces within ``chain_gap_m`` of the path's
+  end are joined on (unless the path already spans ``complete_m``, a whole arm: a hanging hand
+  beside a thigh piece). It is thinned (``skimage.morphology.skeletonize``), cut where it gets
+  farther from the shoulder than the arm's reach (the arm-length prior, ``min_reach_m``,
+  ``reach_to_span``), lifted to 3-D at a low percentile of the depth around each pixel,
   and walked from the skeleton pixel nearest the shoulder; the farthest skeleton pixel along the
   skeleton is the hand's end (spurs are never on the longest path), ``hand_back_m`` back along
   the path is the wrist. The **elbow** is the path point farthest from the shoulder–wrist chord
@@ -54,11 +59,21 @@ class ArmConfig:
     below it; the knees about 0.9 m): the legs below are no limb piece."""
     chain_gap_m: float = 0.10
     chain_max: int = 2
+    complete_m: float = 0.50
+    """A path whose end is this far from the shoulder in the image is a whole arm (0.56-0.65 m
+    from shoulder to the hand's end in the clips): no piece is joined on beyond it."""
     ahead_m: float = 0.05
     attach_m: float = 0.12
+    attach_far_m: float = 0.25
+    """A shoulder with no piece within ``attach_m`` takes the largest piece within this that lies on
+    its side, outside half the shoulder's distance from the midline (an arm hanging against the body:
+    the torso blob took its upper part)."""
     min_arm_m: float = 0.15
     hand_back_m: float = 0.09
     bend_min_m: float = 0.03
+    bend_range: tuple[float, float] = (0.3, 0.8)
+    """The bend is looked for only this far along the path (fractions of its length): the kink
+    from the shoulder joint to a limb piece that starts lower down is no elbow."""
     upper_ratio: float = 0.54
     front_m: float = 0.15
     front_min_area_m2: float = 0.0015
@@ -66,9 +81,21 @@ class ArmConfig:
     wrist_band_m: tuple[float, float] = (0.07, 0.12)
     hand_r_m: float = 0.035
     limb_depth_m: float = 0.04
+    surface_half_px: int = 2
+    surface_pct: float = 20.0
+    """A path pixel's depth: this percentile of the silhouette's returns in a (2 half + 1)² window
+    (flying pixels lie behind the limb)."""
     upper_to_span: float = 0.30 / 0.38
     fore_to_span: float = 0.26 / 0.38
     consistent_m: float = 0.12
+    reach_to_span: float = 0.75 / 0.38
+    min_reach_m: float = 0.66
+    """Arm-length prior: the hand's end is at most ``max(min_reach_m, reach_to_span * span)`` from
+    its shoulder (upper arm + forearm + hand of an average adult, 0.30 + 0.26 + 0.09 m, with slack,
+    over a 0.38 m shoulder span; at least ``min_reach_m``, as skeletons with narrow shoulders, such
+    as the Bandai clips' 0.20 m, have 0.47 m arms). A closest-point candidate farther from both
+    shoulders (a foot stepped forward, a knee) is no hand; a skeleton path is cut there (it ran on
+    into a leg)."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +151,22 @@ def arc_lengths(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
+def surface_z(pix: np.ndarray, depth: np.ndarray, mask: np.ndarray, half: int, q: float) -> np.ndarray:
+    """Per pixel (N, 2) as (v, u): the ``q``-th percentile depth of the silhouette's returns in the
+    (2 half + 1)² window around it, 0 where it has none. Flying pixels at a limb's edges (and at a
+    thin arm's tip) lie *behind* the surface, mixed with the room, never in front: a low percentile
+    reads the limb's own surface."""
+    h, w = depth.shape
+    off = np.arange(-half, half + 1)
+    vv = np.clip(pix[:, 0, None, None] + off[None, :, None], 0, h - 1)
+    uu = np.clip(pix[:, 1, None, None] + off[None, None, :], 0, w - 1)
+    z = depth[vv, uu].reshape(len(pix), -1)
+    z = np.sort(np.where(mask[vv, uu].reshape(len(pix), -1) & (z > 0), z, np.inf), axis=1)
+    count = np.isfinite(z).sum(axis=1)
+    pick = z[np.arange(len(pix)), np.floor(q / 100.0 * np.maximum(count - 1, 0)).astype(int)]
+    return np.where(count > 0, pick, 0.0)
+
+
 def lift_pixels(pix: np.ndarray, depth: np.ndarray, intr: Intrinsics, behind: float) -> np.ndarray:
     """Pixels (N, 2) as (v, u) -> optical-frame points (N, 3) ``behind`` m behind the surface;
     pixels without a return are dropped."""
@@ -135,19 +178,21 @@ def lift_pixels(pix: np.ndarray, depth: np.ndarray, intr: Intrinsics, behind: fl
 def limb_pieces(mask: np.ndarray, torso: Torso, cfg: ArmConfig) -> tuple[int, np.ndarray]:
     """Connected pieces of the silhouette outside the dilated torso and head blobs, outside a band
     of ``midline_band_m`` about the midline and outside the strip above the shoulders between them
-    (the neck and the shoulders' tops, which would join the two arms), and above ``max_below_m``
-    under the shoulders (the legs): (count, labels)."""
+    (the neck and the shoulders' tops, which would join the two arms) — both only up to the top of
+    the head (a hand raised over the head is kept) —, and above ``max_below_m`` under the shoulders
+    (the legs): (count, labels)."""
     m = cfg.core_margin_px
     grown = cv2.dilate(torso.core.astype(np.uint8), np.ones((2 * m + 1, 2 * m + 1), np.uint8)).astype(bool)
     rest = mask & ~grown
     half = cfg.midline_band_m * torso.scale
-    rest[:, max(int(np.floor(torso.midline_u - half)), 0):max(int(np.ceil(torso.midline_u + half)) + 1, 0)] = False
+    above = max(int(torso.head_top_v) - 1, 0)  # above the head: only raised arms, nothing to part
+    rest[above:, max(int(np.floor(torso.midline_u - half)), 0):max(int(np.ceil(torso.midline_u + half)) + 1, 0)] = False
     (ul, vl), (ur, _) = torso.shoulder_px
     inset = cfg.girdle_inset_m * torso.scale
     v_top = int(np.ceil(vl + cfg.girdle_r_m * torso.scale))
     u0, u1 = int(np.floor(ul + inset)), int(np.ceil(ur - inset)) + 1
-    if u1 > u0 and v_top > 0:
-        rest[:v_top, max(u0, 0):max(u1, 0)] = False
+    if u1 > u0 and v_top > above:
+        rest[above:v_top, max(u0, 0):max(u1, 0)] = False
     rest[max(int(vl + cfg.max_below_m * torso.scale), 0):, :] = False
     n, labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
     return n, labels
@@ -162,6 +207,22 @@ def near_pixel(labels: np.ndarray, n: int, px: tuple[float, float], radius_px: f
     inside = (us - px[0]) ** 2 + (vs - px[1]) ** 2 <= radius_px ** 2
     found = labels[vs[inside], us[inside]]
     return {int(k) for k in np.unique(found) if 0 < k < n}
+
+
+def attached(labels: np.ndarray, n: int, torso: Torso, cfg: ArmConfig) -> list[set[int]]:
+    """Per shoulder (image left, right), the labels of the pieces that reach it: within ``attach_m``,
+    else (none of its own) those within ``attach_far_m`` lying on its side of the body."""
+    s = torso.scale
+    near = [near_pixel(labels, n, px, cfg.attach_m * s) for px in torso.shoulder_px]
+    for side in (0, 1):
+        if near[side] - near[1 - side]:
+            continue
+        px = torso.shoulder_px[side]
+        sign, offset = (-1.0, 1.0)[side], 0.5 * abs(px[0] - torso.midline_u)
+        far = near_pixel(labels, n, px, cfg.attach_far_m * s) - near[1 - side]
+        outside = {k for k in far if sign * (float(np.median(np.nonzero(labels == k)[1])) - torso.midline_u) >= offset}
+        near[side] = near[side] | outside
+    return near
 
 
 def skeleton_path(piece: np.ndarray, shoulder_px: tuple[float, float]) -> np.ndarray | None:
@@ -191,10 +252,13 @@ def arm_piece(labels: np.ndarray, n: int, side: int, near: list[set[int]], torso
     used = {max(areas, key=areas.get)}
     piece = labels == next(iter(used))
     path = skeleton_path(piece, torso.shoulder_px[side])
+    sh = torso.shoulder_px[side]
     for _ in range(cfg.chain_max):
         if path is None:
             return None
         tip = (float(path[-1, 1]), float(path[-1, 0]))
+        if np.hypot(tip[0] - sh[0], tip[1] - sh[1]) >= cfg.complete_m * torso.scale:
+            break  # a whole arm already: what lies beyond its hand (a thigh) is not joined on
         nxt = near_pixel(labels, n, tip, cfg.chain_gap_m * torso.scale) - used - near[1 - side]
         if not nxt:
             break
@@ -210,14 +274,21 @@ def arm_piece(labels: np.ndarray, n: int, side: int, near: list[set[int]], torso
 
 
 def skeleton_arm(path: np.ndarray, mask: np.ndarray, shoulder: np.ndarray, depth: np.ndarray, intr: Intrinsics,
-                 cfg: ArmConfig) -> SkeletonArm | None:
+                 cfg: ArmConfig, reach_m: float = np.inf) -> SkeletonArm | None:
     """The arm's path lifted to 3-D from the shoulder (its pixels on the silhouette; a bridge
-    has none), with its wrist ``hand_back_m`` before the end; None when shorter than ``min_arm_m``
+    has none), cut where it first gets farther than ``reach_m`` from the shoulder (the arm-length
+    prior), with its wrist ``hand_back_m`` before the end; None when shorter than ``min_arm_m``
     plus that."""
-    pts = lift_pixels(path[mask[path[:, 0], path[:, 1]]], depth, intr, cfg.limb_depth_m)
+    on = path[mask[path[:, 0], path[:, 1]]]
+    z = surface_z(on, depth, mask, cfg.surface_half_px, cfg.surface_pct)
+    keep = z > 0
+    pts = intr.back_project(on[keep, 1], on[keep, 0], z[keep] + cfg.limb_depth_m)
     if len(pts) < 3:
         return None
     pts = np.vstack([shoulder, pts])
+    far = np.flatnonzero(np.linalg.norm(pts - shoulder, axis=1) > reach_m)
+    if far.size:  # the path ran on past the hand (into a leg, along the body): the arm ends at its reach
+        pts = pts[: max(int(far[0]), 1)]
     arc = arc_lengths(pts)
     if arc[-1] < cfg.min_arm_m + cfg.hand_back_m:
         return None
@@ -237,10 +308,12 @@ def elbow_on_path(points: np.ndarray, wrist_index: int, cfg: ArmConfig) -> tuple
     rel = seg - a
     t = rel @ chord / length
     dev = np.linalg.norm(rel - np.outer(t / length, chord), axis=1)
+    arc = arc_lengths(seg)
+    lo, hi = cfg.bend_range
+    dev[(arc < lo * arc[-1]) | (arc > hi * arc[-1])] = 0.0  # an elbow is mid-arm, not the path's start
     k = int(np.argmax(dev))
     if dev[k] >= cfg.bend_min_m:
         return seg[k], 0.8
-    arc = arc_lengths(seg)
     return seg[int(np.searchsorted(arc, cfg.upper_ratio * arc[-1]))], 0.6
 
 
@@ -279,9 +352,12 @@ def front_hand(blob: np.ndarray, depth: np.ndarray, intr: Intrinsics, shoulder_m
 
 
 def front_blobs(mask: np.ndarray, depth: np.ndarray, torso: Torso, cfg: ArmConfig) -> list[np.ndarray]:
-    """Silhouette blobs at least ``front_m`` nearer than the torso (big enough for a hand); one
-    straddling the midline alone is split there (two hands together)."""
-    front = (mask & (depth > 0) & (depth < torso.torso_z - cfg.front_m)).astype(np.uint8)
+    """Silhouette blobs at least ``front_m`` nearer than the torso (big enough for a hand) and above
+    ``max_below_m`` under the shoulders (no foot or knee); one straddling the midline alone is split
+    there (two hands together)."""
+    front = mask & (depth > 0) & (depth < torso.torso_z - cfg.front_m)
+    front[max(int(torso.shoulder_px[0][1] + cfg.max_below_m * torso.scale), 0):, :] = False
+    front = front.astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(front, connectivity=8)
     min_area = cfg.front_min_area_m2 * torso.scale ** 2
     out = [labels == k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_area]
@@ -332,17 +408,18 @@ def find_arms(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, torso: Tors
     """The (image left, image right) arms: skeleton endpoints, then closest-point hands in front."""
     s = torso.scale
     n, labels = limb_pieces(mask, torso, cfg)
-    near = [near_pixel(labels, n, px, cfg.attach_m * s) for px in torso.shoulder_px]
+    near = attached(labels, n, torso, cfg)
+    span = float(np.linalg.norm(torso.shoulders[1] - torso.shoulders[0]))
+    reach = max(cfg.min_reach_m, cfg.reach_to_span * span)
     skel: list[SkeletonArm | None] = [None, None]
     for side in (0, 1):
         found = arm_piece(labels, n, side, near, torso, cfg)
         if found is not None:
-            skel[side] = skeleton_arm(found[1], mask, torso.shoulders[side], depth, intr, cfg)
+            skel[side] = skeleton_arm(found[1], mask, torso.shoulders[side], depth, intr, cfg, reach)
     shoulder_mid = 0.5 * (torso.shoulders[0] + torso.shoulders[1])
     fronts = [f for f in (front_hand(b, depth, intr, shoulder_mid, cfg) for b in front_blobs(mask, depth, torso, cfg))
-              if f is not None]
+              if f is not None and min(float(np.linalg.norm(f.wrist - sh)) for sh in torso.shoulders) <= reach]
     pick = assign_two([f.wrist for f in fronts], torso.shoulders)
-    span = float(np.linalg.norm(torso.shoulders[1] - torso.shoulders[0]))
     ahead = np.argwhere((mask & (depth > 0) & (depth < torso.torso_z - cfg.ahead_m))[::2, ::2]) * 2
     ahead_pts = lift_pixels(ahead, depth, intr, cfg.limb_depth_m)
     arms = []
