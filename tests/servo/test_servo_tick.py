@@ -53,7 +53,8 @@ def test_tick_tracks_halts_on_stale_reference_and_estop_holds(core, talos):
     _state(core, k, q0 + 0.01)
     res = core.tick(k * P + 3)
     assert core.mode.mode == "estop" and res.tau is None
-    np.testing.assert_allclose(res.position, q0 + 0.01)  # latched posture, the unit holds it
+    # the posture latched when the e-stop arrived (the newest state then), not at the tick: the unit holds it
+    np.testing.assert_allclose(res.position, q0)
     np.testing.assert_allclose(res.velocity, 0.0)
     c = core.counters()
     assert c["position_holds"] >= 1 and c["mode_changes"] == 3

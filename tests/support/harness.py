@@ -22,6 +22,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Generic, TypeVar
 
+import zenoh
+
 from kagami.protocol import Message
 
 from kagami.runtime import CommonConfig, Node, Publisher, ZenohConfig
@@ -119,6 +121,10 @@ class TestBus:
         self._alive_cond = threading.Condition()
         self.node.watch_alive(self._on_alive)
         self.node.go_live()
+        self._state_dir = tempfile.TemporaryDirectory(prefix="kagami-state-")
+        self.state_dir = Path(self._state_dir.name)
+        """The servo's state directory for every service on this bus (a restarted servo finds its
+        latch; no test sees another's, nor the user's own)."""
 
     def _on_alive(self, service: str, alive: bool) -> None:
         with self._alive_cond:
@@ -144,9 +150,11 @@ class TestBus:
         return col
 
     def put_raw(self, suffix: str, payload: bytes, encoding: str | None = None) -> None:
-        """Publish arbitrary bytes (malformed-input tests)."""
+        """Publish arbitrary bytes (malformed-input tests); blocks rather than drop on a congested
+        link, so every sample reaches the subscriber (a fuzz test counts them)."""
         kw = {"encoding": encoding} if encoding else {}
-        self.node.session.put(f"kagami/{self.robot}/{suffix}", payload, **kw)
+        self.node.session.put(f"kagami/{self.robot}/{suffix}", payload,
+                              congestion_control=zenoh.CongestionControl.BLOCK, **kw)
 
     def client_args(self) -> list[str]:
         """Flags that join a process to this bus (and only to it)."""
@@ -155,6 +163,7 @@ class TestBus:
 
     def close(self) -> None:
         self.node.close()
+        self._state_dir.cleanup()
 
 
 class ServiceProcess:
@@ -169,7 +178,8 @@ class ServiceProcess:
         cmd = [sys.executable, "-m", module or f"kagami.{service}", *bus.client_args(), *args]
         if service_id:
             cmd += ["--service-id", service_id]
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", "KAGAMI_SERVO_STATE_DIR": str(bus.state_dir),
+                    **(env or {})}
         self.cmd = cmd
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env,
                                      start_new_session=True)

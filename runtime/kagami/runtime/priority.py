@@ -44,3 +44,27 @@ def favour_process(steps: int = LOOP_NICE_STEPS) -> str:
     if refused and not changed:
         return f"process priority unchanged (not permitted: needs CAP_SYS_NICE to lower niceness by {steps})"
     return f"niceness lowered by {steps} on {changed} threads (now {os.getpriority(os.PRIO_PROCESS, 0)})"
+
+
+def realtime_process(priority: int) -> str | None:
+    """Put every thread of this process under ``SCHED_FIFO`` at ``priority`` (1-99), where permitted
+    (root, ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` allowance); threads started later inherit it.
+    A real-time thread runs before every normal one however loaded the machine is (the kernel's
+    real-time throttling still leaves normal work 5 % of each second), so the servo's e-stop
+    callback and loop are not queued behind busy processes. None when not permitted (or not
+    Linux, or ``priority`` 0): the caller falls back to :func:`favour_process`."""
+    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
+        return None
+    if not 1 <= priority <= 99:
+        raise ValueError(f"real-time priority {priority} outside 1-99")
+    param = os.sched_param(priority)
+    changed = 0
+    for tid in _threads():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            changed += 1
+        except PermissionError:
+            return None if not changed else f"SCHED_FIFO {priority} on {changed} threads (others refused)"
+        except (ProcessLookupError, OSError):
+            continue
+    return f"SCHED_FIFO priority {priority} on {changed} threads" if changed else None

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from . import latch as latchmod
 from . import modes
 from .blend import Blend
 from .control import Gains, computed_torque, gravity_compensation, resolved_acceleration
@@ -150,6 +151,8 @@ class Drained:
     """Every state since the last tick, oldest first (the newest is ``state``)."""
     lost: bool
     """States were dropped from the backlog (the observer restarts)."""
+    estops: int = 0
+    """E-stops received up to this drain (all of them are among ``commands``)."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +191,10 @@ class NameMap:
 
 
 class ServoCore:
-    def __init__(self, dyn: Dynamics, unit: UnitParams, limits: Limits, cfg: CoreConfig) -> None:
+    def __init__(self, dyn: Dynamics, unit: UnitParams, limits: Limits, cfg: CoreConfig, *,
+                 start: modes.ModeState | None = None, latch: latchmod.Latch = "none") -> None:
+        """``start``: the mode at start (default: halted, auto-start per ``cfg``); ``latch``: the
+        operator latch it carries (both from the state file of the last run, :mod:`latch`)."""
         self.dyn = dyn
         self.names = dyn.names
         self.unit = unit.select(self.names)
@@ -200,7 +206,15 @@ class ServoCore:
         self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
         self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
         self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
-        self.mode = modes.ModeState(auto_start=cfg.auto_start)
+        self.mode = start or modes.ModeState(auto_start=cfg.auto_start)
+        self.latch: latchmod.Latch = latch
+        """The operator's latch (estop / stop / none): what the state file must hold."""
+        self._estop_seq = 0
+        """E-stops received (any thread); the tick has applied those up to ``_estop_applied``."""
+        self._estop_applied = 0
+        self._estop_q: np.ndarray | None = None
+        """The posture an e-stop latched on arrival (held from then on)."""
+        self._state_was_fresh = True
         self.grid = TickGrid(cfg.robot_period_s, cfg.lead_s, unit_delay_s=cfg.unit_delay_s)
         self.lead_s = cfg.lead_s
         self._state_map = NameMap(self.names, allow_extra=True)
@@ -229,7 +243,7 @@ class ServoCore:
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
-                      "ref_acc_bounded": 0}
+                      "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -269,8 +283,36 @@ class ServoCore:
             raise ValueError(f"reference out of order (seq {seq} from {source})")
 
     def on_command(self, action: modes.Command) -> None:
+        if action == "estop":
+            self.latch_estop()
+            return
         with self._lock:
             self._commands.append(action)
+
+    def latch_estop(self) -> np.ndarray | None:
+        """The safety path (any thread, at once, not at the next tick): latch an e-stop and return
+        the posture to hold — the newest measured one (None before a first state). Until the tick
+        applies it, :meth:`estop_pending` makes every command the tick produces that hold."""
+        with self._lock:
+            self._estop_seq += 1
+            self._commands.append("estop")
+            if self._state is not None and (self._estop_q is None or self.mode.mode != "estop"):
+                self._estop_q = self._state.q.copy()
+            return None if self._estop_q is None else self._estop_q.copy()
+
+    def estop_pending(self) -> bool:
+        """An e-stop arrived that the tick has not applied yet (or applied in a tick still running)."""
+        with self._lock:
+            return self._estop_seq > self._estop_applied
+
+    def estop_hold(self, res: TickResult) -> TickResult:
+        """``res`` replaced by the e-stop's position hold (a tick overtaken by an e-stop)."""
+        with self._lock:
+            q = self._estop_q
+        if q is None:
+            return res
+        self.stats["estop_overrides"] += 1
+        return TickResult(q.copy(), np.zeros_like(q), None, True, res.trace)
 
     # ------------------------------------------------------------ the tick (loop thread)
     def _friction(self, qd: np.ndarray) -> np.ndarray:
@@ -334,6 +376,9 @@ class ServoCore:
         inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
                                   contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
         changed = self._update_mode(inputs, drained.commands, s.q, now_ns)
+        with self._lock:
+            self._estop_applied = drained.estops
+        self._relatch_after_outage(state_fresh, s.q)
         self.tracking_error_max = 0.0
         mode = self.mode.mode
         if mode == "estop" or t is None or not state_fresh:
@@ -360,7 +405,8 @@ class ServoCore:
             backlog = list(self._backlog)
             self._backlog.clear()
             lost, self._backlog_lost = self._backlog_lost, False
-        return None if s is None else Drained(s, commands, backlog, lost)
+            estops = self._estop_seq
+        return None if s is None else Drained(s, commands, backlog, lost, estops)
 
     def _dynamics(self, d: Drained, *, observe: bool) -> tuple[Terms | None, str | None]:
         """Dynamics terms at the newest state, and the observer fed with every state since the last
@@ -383,7 +429,9 @@ class ServoCore:
         or its reason changed."""
         before = self.mode
         for c in commands or [None]:
+            prev = self.mode
             self.mode = modes.step(self.mode, inputs, c, now_ns)
+            self.latch = latchmod.latch_after(self.latch, prev.mode, self.mode.mode, c)
         if self.mode.mode == "floating" and before.mode != "floating":
             self.mode = replace(self.mode, reason=f"contact detected ({self.residual_joint}: {self.residual:.1f} N·m)")
         if self.mode.mode != before.mode:
@@ -391,10 +439,28 @@ class ServoCore:
             self._enter(self.mode.mode, q, now_ns)
         return (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
 
+    def _relatch_after_outage(self, state_fresh: bool, q: np.ndarray) -> None:
+        """Robot states back after an outage (a robot or sim restarted, a link back): in estop and
+        halted the hold is re-latched at the posture the robot has now — holding the posture from
+        before the outage would drive a restarted robot (a sim back at its start pose) there on its
+        own. Counted in ``hold_relatched``."""
+        back = state_fresh and not self._state_was_fresh
+        self._state_was_fresh = state_fresh
+        if back and self.mode.mode in ("estop", "halted"):
+            self._hold = q.copy()
+            with self._lock:
+                if self.mode.mode == "estop":
+                    self._estop_q = q.copy()
+            self.stats["hold_relatched"] += 1
+
     def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
         """Estop, or no trustworthy state: the robot's own position loop holds the latched posture."""
         if self._hold is None:
             self._hold = q.copy()
+        if self.mode.mode == "estop":
+            with self._lock:
+                if self._estop_q is None:
+                    self._estop_q = self._hold.copy()
         self.stats["position_holds"] += 1
         return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
 
@@ -478,7 +544,9 @@ class ServoCore:
             self._blend = Blend(q.copy(), now_ns, self.cfg.blend_s)
             self._hold = None
         elif mode in ("halted", "estop"):
-            self._hold = q.copy()
+            with self._lock:
+                latched = self._estop_q if mode == "estop" else None
+            self._hold = (q if latched is None else latched).copy()
             self._blend = None
             if mode == "halted":
                 self.fifo.clear()

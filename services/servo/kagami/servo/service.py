@@ -9,7 +9,9 @@ change. The control logic is :mod:`kagami.servo.core`; see services/servo/README
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,9 +19,11 @@ from pathlib import Path
 from kagami.protocol import HandCommand, JointCommand, JointReference, JointState, ServoCommand, ServoStatus
 from kagami.robot import default_params_path
 from kagami.runtime import Node, nest, opt, profile_opt, run_service
-from kagami.runtime.priority import favour_process
+from kagami.runtime.priority import favour_process, realtime_process
 
-from .core import CoreConfig, ServoCore
+from . import latch as latchmod
+from .modes import STARTUP_REASON
+from .core import CoreConfig, ServoCore, TickResult
 from .robot import ServoRobot
 from .transformer import UnitParams
 
@@ -35,6 +39,18 @@ class ServoConfig:
     phase_lock_s: float = opt(3.0, "at start, wait up to this long for the robot state and start the loop just "
                                    "after it (same-host robot or sim); 0 = start at once")
     status_hz: float = opt(10.0, "ServoStatus rate, Hz (also sent on every mode change)")
+    state_dir: str = opt("", "directory of the servo's state file (the operator's e-stop/stop latch, kept "
+                             "across a crash and restart); default $XDG_STATE_HOME/kagami or "
+                             "~/.local/state/kagami")
+    realtime_priority: int = opt(20, "SCHED_FIFO priority of the servo's threads where permitted (root, "
+                                     "CAP_SYS_NICE or RLIMIT_RTPRIO), so an e-stop is not queued behind "
+                                     "busy processes; 0 = off (niceness only, as where not permitted)")
+
+
+def default_state_dir() -> Path:
+    """``$XDG_STATE_HOME/kagami``, else ``~/.local/state/kagami``."""
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "kagami"
 
 
 PHASE_MARGIN_NS = 800_000
@@ -54,8 +70,17 @@ class ServoService:
         if not path.is_file():
             raise ValueError(f"no unit parameter file {path}: run `kagami servo identify` with the robot (or sim) up")
         unit = UnitParams.load(path)
+        self.state_path = latchmod.state_file(Path(cfg.state_dir) if cfg.state_dir else default_state_dir(),
+                                              node.robot, node.service_id)
+        record, unreadable = self._load_latch()
         self.core = ServoCore(self.robot.dynamics, unit, self.robot.limits(unit, torque_scale=cfg.torque_scale),
-                              cfg.core)
+                              cfg.core, start=latchmod.start_mode(record, auto_start=cfg.core.auto_start,
+                                                                  unreadable=unreadable),
+                              latch=latchmod.start_latch(record, unreadable=unreadable))
+        self.saved_latch = self.core.latch
+        self._save_latch(running=True)  # before any command: a crash from now on restarts halted
+        self._pub_lock = threading.Lock()
+        """Orders robot/command between the loop and the e-stop path (no tick overtakes an e-stop)."""
         self.names = list(self.robot.names)
         self.status_period_ns = int(1e9 / cfg.status_hz)
         self.next_status_ns = 0
@@ -67,6 +92,9 @@ class ServoService:
         node.subscribe("hands/command", HandCommand, self._on_hands)
         node.subscribe("servo/command", ServoCommand, self._on_command)
         node.add_counters(self.core.counters)
+        if self.core.mode.mode != "halted" or not self.core.mode.auto_start:
+            node.log.warning(f"servo starts {self.core.mode.mode}: {self.core.mode.reason}",
+                             extra={"state_file": str(self.state_path)})
         self._phase_lock(cfg.phase_lock_s)
         node.rate_loop(cfg.core.rate_hz, self.tick, name="servo")
         node.log.info("servo ready", extra={"profile": self.robot.profile.name, "joints": len(self.names),
@@ -97,6 +125,32 @@ class ServoService:
             time.sleep(max(0.0, (target - time.monotonic_ns()) / 1e9 - 0.0002))
         self.node.log.info("servo loop phase-locked to the robot state", extra={"offset_ms": round(offset / 1e6, 2)})
 
+    # -------------------------------------------------------------- the latch on disk
+    def _load_latch(self) -> tuple[latchmod.LatchRecord | None, bool]:
+        try:
+            return latchmod.load(self.state_path), False
+        except latchmod.LatchFileError as exc:
+            self.node.count_error("state_file_errors", "state", exc)
+            return None, True
+
+    def _save_latch(self, *, running: bool) -> None:
+        """Write the operator latch (atomic, fsync'd); a failure is counted and logged, the servo
+        goes on (its latch in memory still holds)."""
+        latch = self.core.latch
+        try:
+            latchmod.save(self.state_path, latchmod.LatchRecord(latch, running, self.core.mode.reason,
+                                                                time.time_ns()))
+            self.saved_latch = latch
+        except OSError as exc:
+            self.node.count_error("state_file_errors", "state", exc)
+
+    def close(self) -> None:
+        """A clean exit: the latch stays, ``running`` is cleared (the next start is not a crash restart)."""
+        self.node.stop.set()
+        for loop in self.node.loops:
+            loop.join(timeout=2.0)
+        self._save_latch(running=False)
+
     # -------------------------------------------------------------- inputs (Zenoh threads)
     def _on_reference(self, msg: JointReference) -> None:
         try:
@@ -120,20 +174,36 @@ class ServoService:
         self.node.metrics.count("hand_commands_passed")
 
     def _on_command(self, msg: ServoCommand) -> None:
+        if msg.action == "estop":
+            self._estop()
+        else:
+            self.core.on_command(msg.action)
         self.node.log.info(f"servo command: {msg.action}", extra={"from": msg.header.source, "reason": msg.reason})
-        self.core.on_command(msg.action)
+
+    def _estop(self) -> None:
+        """The safety path, on the Zenoh thread that delivered the e-stop (not at the next tick):
+        latch it, command the position hold at once, make it durable, then confirm it."""
+        with self._pub_lock:
+            hold = self.core.latch_estop()
+            if hold is not None:
+                self.command_pub.put(JointCommand(header=self.command_pub.header(), names=self.names,
+                                                  position=hold.tolist(), velocity=[0.0] * len(self.names)))
+        self.core.latch = "estop"
+        self._save_latch(running=True)
+        self.status_pub.put(self.status(estop=True))
+        self.node.metrics.count("estops")
 
     # -------------------------------------------------------------- the loop
     def tick(self, now_ns: int) -> None:
         res = self.core.tick(now_ns)
         changed = False
         if res is not None:
-            self.command_pub.put(JointCommand(
-                header=self.command_pub.header(res.trace), names=self.names, position=res.position.tolist(),
-                velocity=None if res.velocity is None else res.velocity.tolist()))
+            self._publish_command(res)
             changed = res.mode_changed
             if changed:
                 self.node.log.info(f"mode {self.core.mode.mode}: {self.core.mode.reason}")
+        if self.core.latch != self.saved_latch:
+            self._save_latch(running=True)
         if changed or now_ns >= self.next_status_ns:  # by time: skipped ticks do not slow the status
             self.status_pub.put(self.status())
             if now_ns >= self.next_status_ns:
@@ -141,9 +211,23 @@ class ServoService:
                 if self.next_status_ns <= now_ns:  # fell behind (stall): re-align, no burst
                     self.next_status_ns = now_ns + self.status_period_ns
 
-    def status(self) -> ServoStatus:
+    def _publish_command(self, res: TickResult) -> None:
+        with self._pub_lock:
+            if self.core.estop_pending():  # an e-stop arrived during this tick: its hold, not this command
+                res = self.core.estop_hold(res)
+            self.command_pub.put(JointCommand(
+                header=self.command_pub.header(res.trace), names=self.names, position=res.position.tolist(),
+                velocity=None if res.velocity is None else res.velocity.tolist()))
+
+    def status(self, *, estop: bool = False) -> ServoStatus:
+        """The current ServoStatus (``estop``: the e-stop just latched, before the tick applies it)."""
         core = self.core
-        reason = core.mode.reason if core.tick_count() else "waiting for robot state"
+        waiting = not core.tick_count() and core.mode.reason == STARTUP_REASON
+        reason = "waiting for robot state" if waiting else core.mode.reason
+        if estop:
+            return ServoStatus(header=self.status_pub.header(), mode="estop", contact=core.detector.contact,
+                               residual=core.residual, threshold=core.detector.on, reason="e-stop",
+                               tracking_error_max=0.0)
         loop = self.node.loops[0].timer.stats() if self.node.loops else None
         return ServoStatus(header=self.status_pub.header(), mode=core.mode.mode, contact=core.detector.contact,
                            residual=core.residual, threshold=core.detector.on, reason=reason[:200], loop=loop,
@@ -152,7 +236,8 @@ class ServoService:
 
 def setup(node: Node, cfg: ServoConfig) -> ServoService:
     service = ServoService(node, cfg)
-    node.log.info(favour_process())  # the 200 Hz loop first on a busy machine, where permitted
+    # the e-stop path and the 200 Hz loop first on a busy machine, where permitted
+    node.log.info(realtime_process(cfg.realtime_priority) or favour_process())
     return service
 
 

@@ -1,0 +1,280 @@
+"""Faults and the safety path, measured (issue 18): e-stop latency under load, e-stop kept across a
+servo SIGKILL and restart, the servo's reaction to SIGKILL/SIGSTOP of its upstream and of the robot,
+recovery, command steps, and fuzzing of the servo's inputs.
+
+Real processes on an isolated Zenoh bus: the sim, the servo and an upstream reference source
+(``tests/servo/ref_source.py``, a stand-in retarget process publishing 200 Hz references).
+
+* ``estop_ms``: an e-stop published → the servo's ServoStatus saying ``estop`` received here, while
+  ``--busy`` CPU busy loops load the machine (``estop_servo_ms``: the same up to the status' own
+  stamp, i.e. without this process's own delivery delay); ``--trials`` times.
+* ``estop_lost``: e-stop, SIGKILL of the servo, restart: the new servo must report ``estop`` and
+  command one posture (``--kills`` times).
+* ``halt_ms``: SIGKILL or SIGSTOP of the upstream → the servo's status ``halted`` (its stamp);
+  ``recover_s``: the upstream back (restarted or SIGCONT) → tracking again, the operator's resume
+  included. ``sim_halt_ms``: SIGSTOP of the sim → halted on the stale robot state.
+* ``cmd_jump_rad_max``: the largest per-tick step of every robot/command over the whole run.
+* ``fuzz_msgs``: malformed payloads sent to the servo's four input keys (``support.fuzz``);
+  ``crashes``: services that exited; ``fuzz_uncounted``: refused payloads missing from the servo's
+  ``decode_errors`` counters.
+* ``partition_halt_ms`` and ``unauthorized_accepted`` are not measured here: ``na``.
+
+    .venv/bin/python bench/faults.py [--trials 8] [--busy 2] [--fuzz-n 1000] [--full]
+
+``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
+``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
+cmd_jump_rad_max=... partition_halt_ms=na fuzz_msgs=... crashes=... unauthorized_accepted=na``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import msgspec
+import numpy as np
+
+from kagami.protocol import BY_NAME, JointCommand, ServiceHealth, ServoCommand, ServoStatus
+from kagami.protocol.examples import example
+
+TESTS = Path(__file__).resolve().parents[1] / "tests"
+sys.path.insert(0, str(TESTS))  # the test support package
+from support.commands import max_step  # noqa: E402
+from support.fuzz import must_fail, payloads  # noqa: E402
+from support.harness import Collector, ServiceProcess, TestBus  # noqa: E402
+
+SERVO = ("--state-timeout-s", "0.5", "--ref-timeout-s", "0.1")
+FUZZ_KEYS = {"retarget/reference": "JointReference", "robot/state": "JointState", "hands/command": "HandCommand",
+             "servo/command": "ServoCommand"}
+"""The servo's input keys and their message types."""
+
+
+class Upstream:
+    """The stand-in retarget process (a real process publishing references)."""
+
+    def __init__(self, bus: TestBus) -> None:
+        self.bus = bus
+        self.proc: subprocess.Popen | None = None
+        self.start()
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen([sys.executable, str(TESTS / "servo" / "ref_source.py"), *self.bus.client_args()],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+    def signal(self, sig: int) -> None:
+        assert self.proc is not None
+        self.proc.send_signal(sig)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+def p99(values: list[float]) -> float:
+    return float(np.percentile(values, 99)) if values else float("nan")
+
+
+class Bench:
+    def __init__(self, bus: TestBus) -> None:
+        self.bus = bus
+        self.status: Collector[ServoStatus] = bus.collect("servo/status", ServoStatus)
+        self.commands: Collector[JointCommand] = bus.collect("robot/command", JointCommand)
+        self.health: Collector[ServiceHealth] = bus.collect("health/servo", ServiceHealth)
+        self.pub = bus.publisher("servo/command", ServoCommand)
+        self.kills = 0
+        self.steps: list[float] = []
+
+    def send(self, action: str) -> int:
+        t0 = time.monotonic_ns()
+        self.pub.put(ServoCommand(header=self.pub.header(), action=action, reason="bench"))
+        return t0
+
+    def tracking(self, timeout: float = 30.0) -> None:
+        """Resume until tracking (an e-stop needs a reset first)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            last = self.status.messages[-1] if self.status.messages else None
+            if last is not None and last.mode == "tracking":
+                return
+            if last is not None and last.mode == "estop":
+                self.send("reset")
+            self.send("resume")
+            try:
+                self.status.wait_for(lambda m: m.mode == "tracking", 2.0)
+            except TimeoutError:
+                continue
+        raise TimeoutError("servo not tracking")
+
+    def take_steps(self) -> None:
+        """Fold the commands collected so far into the step statistics."""
+        cmds = list(self.commands.messages)
+        self.commands.clear()
+        self.steps.append(max_step(cmds))
+
+    def estop_trial(self) -> tuple[float, float]:
+        self.status.clear()
+        t0 = self.send("estop")
+        m = self.status.wait_for(lambda m: m.mode == "estop", 30)
+        received = (time.monotonic_ns() - t0) / 1e6
+        return received, (m.header.stamp_ns - t0) / 1e6
+
+    def halt_after(self, sig_fn, back_fn) -> tuple[float, float]:  # noqa: ANN001
+        """(halt_ms, recover_s) of one upstream fault."""
+        self.status.clear()
+        t0 = time.monotonic_ns()
+        sig_fn()
+        m = self.status.wait_for(lambda m: m.mode == "halted", 30)
+        halt_ms = (m.header.stamp_ns - t0) / 1e6
+        time.sleep(0.5)
+        t1 = time.monotonic()
+        back_fn()
+        self.tracking(60)
+        return halt_ms, time.monotonic() - t1
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=8, help="loaded e-stop trials")
+    parser.add_argument("--busy", type=int, default=2, help="CPU busy loops during the e-stop trials")
+    parser.add_argument("--kills", type=int, default=1, help="e-stop + servo SIGKILL + restart cycles")
+    parser.add_argument("--fuzz-n", type=int, default=1000, help="malformed payloads per servo input key")
+    parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key")
+    args = parser.parse_args()
+    if args.full:
+        args.trials, args.kills, args.fuzz_n = max(args.trials, 40), max(args.kills, 3), max(args.fuzz_n, 10_000)
+
+    bus = TestBus()
+    procs: list[ServiceProcess] = []
+    upstream: Upstream | None = None
+    busy: list[subprocess.Popen] = []
+    crashes = 0
+    try:
+        sim = ServiceProcess(bus, "sim").wait_alive(60)
+        servo = ServiceProcess(bus, "servo", SERVO).wait_alive(60)
+        procs += [sim, servo]
+        b = Bench(bus)
+        assert b.pub.wait_matched(30)
+        upstream = Upstream(bus)
+        b.status.wait_for(lambda m: m.mode == "tracking", 60)
+        time.sleep(1.0)
+        b.take_steps()
+
+        # 1. the e-stop under load
+        busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
+        time.sleep(1.0)
+        received, at_servo = [], []
+        for _ in range(args.trials):
+            r, s = b.estop_trial()
+            received.append(r)
+            at_servo.append(s)
+            b.take_steps()
+            b.tracking()
+            time.sleep(0.3)
+        for p in busy:
+            p.kill()
+            p.wait()
+        busy = []
+
+        # 2. the e-stop kept across a SIGKILL and restart of the servo
+        lost = 0
+        for _ in range(args.kills):
+            b.estop_trial()
+            servo.kill()
+            b.kills += 1
+            bus.wait_alive("servo", False, 30)
+            b.take_steps()
+            b.status.clear()
+            procs.remove(servo)
+            servo = ServiceProcess(bus, "servo", SERVO).wait_alive(60)
+            procs.append(servo)
+            first = b.status.wait_for(lambda m: m.reason != "waiting for robot state", 60)
+            time.sleep(1.0)
+            new = list(b.commands.messages)
+            b.commands.clear()
+            pos = np.array([c.position for c in new]) if new else np.zeros((1, 1))
+            still = float(np.max(pos.max(axis=0) - pos.min(axis=0))) < 1e-9
+            lost += int(first.mode != "estop" or not still or any(m.mode != "estop" for m in b.status.messages))
+            b.tracking(30)
+            time.sleep(1.2)
+            b.take_steps()
+
+        # 3. upstream and robot faults
+        halts, recovers = [], []
+        h, r = b.halt_after(lambda: upstream.signal(signal.SIGSTOP), lambda: upstream.signal(signal.SIGCONT))
+        halts.append(h)
+        recovers.append(r)
+        b.take_steps()
+
+        def kill_upstream() -> None:
+            upstream.signal(signal.SIGKILL)
+            b.kills += 1
+
+        def restart_upstream() -> None:
+            upstream.proc.wait(5)
+            upstream.start()
+        h, r = b.halt_after(kill_upstream, restart_upstream)
+        halts.append(h)
+        recovers.append(r)
+        time.sleep(1.2)
+        b.take_steps()
+        sim_halt, sim_recover = b.halt_after(lambda: sim.signal(signal.SIGSTOP), lambda: sim.signal(signal.SIGCONT))
+        time.sleep(1.2)
+        b.take_steps()
+
+        # 4. fuzzing the servo's inputs (tracking meanwhile: the stream goes on)
+        before = b.health.wait_for(lambda m: True, 10).counters
+        expected, sent = dict.fromkeys(FUZZ_KEYS, 0), 0
+        others = [example(ServiceHealth), example(ServoStatus)]
+        for k, mtype in FUZZ_KEYS.items():
+            base = example(BY_NAME[mtype])
+            if mtype == "ServoCommand":
+                base = msgspec.structs.replace(base, action="stop")
+            if mtype == "HandCommand":
+                base = msgspec.structs.replace(base, action="open")
+            for payload, enc, _kind in payloads(base, others, args.fuzz_n, seed=zlib.crc32(k.encode())):
+                expected[k] += must_fail(payload, type(base), enc)
+                bus.put_raw(k, payload, enc)
+                sent += 1
+
+        def counted(m: ServiceHealth) -> bool:
+            return all(m.counters.get(f"decode_errors:{k}", 0) - before.get(f"decode_errors:{k}", 0) >= expected[k]
+                       for k in FUZZ_KEYS)
+        try:
+            after = b.health.wait_for(counted, 120).counters
+        except TimeoutError:
+            after = b.health.messages[-1].counters
+        uncounted = sum(max(0, expected[k] - (after.get(f"decode_errors:{k}", 0) - before.get(f"decode_errors:{k}", 0)))
+                        for k in FUZZ_KEYS)
+        b.take_steps()
+        crashes = sum(p.proc.poll() is not None for p in procs)
+        jump = max(b.steps)
+        print(f"estop_ms received: p50 {np.median(received):.1f} max {max(received):.1f}; at the servo's stamp: "
+              f"p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} (busy loops: {args.busy})")
+        print(f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
+              f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s")
+        print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
+              f"servo estop_overrides={after.get('estop_overrides', 0)}")
+        print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
+              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} halt_ms_p99={p99(halts):.0f} "
+              f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
+              f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "
+              f"unauthorized_accepted=na")
+        return 0
+    finally:
+        for p in busy:
+            p.kill()
+        if upstream is not None:
+            upstream.stop()
+        for p in procs:
+            p.stop()
+        bus.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""SIGSTOP and SIGKILL of each upstream service in turn while a gesture plays (issue 18): the real
+stack perception (synthetic wave) → sync → retarget → servo → sim. For each fault the servo holds
+(the chain above it holds the last posture) or halts (its references stop), no per-tick command
+step exceeds the bound of normal tracking, and once the service is back (restarted after a
+SIGKILL) the servo tracks again — after the operator's resume where it halted.
+
+Timing is asserted only as a loose safety bound (CI is slow and busy); ``bench/faults.py``
+measures the reaction and recovery times.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+
+from kagami.protocol import JointCommand, JointState, ServoCommand, ServoStatus
+from support.commands import max_step
+from support.harness import Collector
+
+SERVO = ("--state-timeout-s", "1.0")
+STEP_FLOOR_RAD = 0.02
+"""The per-tick step bound is the larger of this and twice the largest step of normal tracking."""
+HALT_BOUND_S = 5.0
+"""Loose safety bound on the servo's reaction to a dead upstream (its own timeouts are 0.1-1 s)."""
+
+
+def _window(col: Collector, seconds: float) -> list:
+    col.clear()
+    time.sleep(seconds)
+    return list(col.messages)
+
+
+def _back_to_tracking(status: Collector[ServoStatus], resume, timeout: float = 60.0) -> None:  # noqa: ANN001
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            status.wait_for(lambda m: m.mode == "tracking", 3.0)
+            if status.messages[-1].mode == "tracking":
+                return
+        except TimeoutError:
+            pass
+        resume()
+    raise TimeoutError(f"servo not tracking again within {timeout} s: {status.messages[-1].reason}")
+
+
+def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service):
+    procs = {"sim": start_service("sim", timeout=60)}
+    for name, args in (("servo", SERVO), ("retarget", ("--profile", "talos")), ("sync", ()), ("perception", ())):
+        procs[name] = start_service(name, *args, timeout=90)
+    status = bus.collect("servo/status", ServoStatus)
+    commands = bus.collect("robot/command", JointCommand)
+    states = bus.collect("robot/state", JointState)
+    pub = bus.publisher("servo/command", ServoCommand)
+    assert pub.wait_matched(30)
+
+    def resume() -> None:
+        pub.put(ServoCommand(header=pub.header(), action="resume", reason="fault test"))
+
+    status.wait_for(lambda m: m.mode == "tracking", 120)
+    bound = max(STEP_FLOOR_RAD, 2.0 * max_step(_window(commands, 3.0)))
+    for name in ("perception", "sync", "retarget"):
+        for sig in (signal.SIGSTOP, signal.SIGKILL):
+            commands.clear()
+            status.clear()
+            procs[name].signal(sig)
+            time.sleep(2.0)
+            if sig == signal.SIGSTOP:
+                procs[name].signal(signal.SIGCONT)
+            else:
+                procs[name].proc.wait(10)
+                bus.wait_alive(name, False, 30)
+                args = ("--profile", "talos") if name == "retarget" else ()
+                procs[name] = start_service(name, *args, timeout=90)
+            if name != "perception":  # its references stopped: the servo halted, in time
+                halt = status.wait_for(lambda m: m.mode == "halted", 1.0)
+                assert halt.reason == "reference stale"
+                assert halt.header.stamp_ns - status.messages[0].header.stamp_ns < HALT_BOUND_S * 1e9
+            _back_to_tracking(status, resume)
+            time.sleep(1.5)  # the resume blend
+            assert max_step(list(commands.messages)) <= bound, (name, sig, bound)
+            assert procs["servo"].proc.poll() is None
+    # the robot side: a stalled sim makes the servo hold, then halt; a restarted sim is held where it is
+    status.clear()
+    procs["sim"].signal(signal.SIGSTOP)
+    status.wait_for(lambda m: m.mode == "halted" and m.reason == "robot state stale", 30)
+    procs["sim"].signal(signal.SIGCONT)
+    _back_to_tracking(status, resume)
+    procs["sim"].kill()
+    bus.wait_alive("sim", False, 30)
+    status.wait_for(lambda m: m.mode == "halted" and m.reason == "robot state stale", 30)
+    procs["sim"] = start_service("sim", timeout=60)
+    states.wait_for(lambda m: True, 30)
+    held = _window(states, 2.0)
+    q = np.array([s.q for s in held])
+    assert float(np.max(q.max(axis=0) - q.min(axis=0))) < 0.01  # no motion of its own before the resume
+    _back_to_tracking(status, resume)

@@ -1,0 +1,23 @@
+"""The largest per-tick step of a stream of joint commands (fault tests and ``bench/faults.py``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from kagami.protocol import JointCommand
+
+TICK_NS = 5_000_000
+"""The servo's 200 Hz tick."""
+
+
+def max_step(commands: Sequence[JointCommand], tick_ns: int = TICK_NS) -> float:
+    """Largest per-tick change of any joint's position command, rad (a step spanning skipped ticks
+    is divided by the ticks it spans)."""
+    if len(commands) < 2:
+        return 0.0
+    pos = np.array([c.position for c in commands])
+    stamps = np.array([c.header.stamp_ns for c in commands])
+    ticks = np.maximum(1, np.round(np.diff(stamps) / tick_ns))
+    return float(np.max(np.abs(np.diff(pos, axis=0)).max(axis=1) / ticks))
