@@ -12,10 +12,19 @@ import time
 import numpy as np
 
 from kagami.protocol import JointCommand, JointState, ServiceHealth, ServoCommand, ServoStatus
+from support.references import Sine
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
-STILL_RAD = 0.01
-"""The robot's joints move less than this while the restarted servo holds (the sim settles)."""
+STILL_RAD = 0.04
+"""The robot's joints move less than this while the restarted servo holds: the position hold's
+own compliance under gravity (the sim's units sag up to ~0.015 rad, a wrist) — far below the
+reference's swing (``_wave``), so tracking would show."""
+SWING_RAD = 0.3
+
+
+def _wave(talos) -> Sine:  # noqa: ANN001
+    """References swinging the left elbow ±0.3 rad: a servo that tracks moves the robot."""
+    return Sine({list(talos.names).index("arm_left_4_joint"): SWING_RAD}, omega=2.0)
 
 
 def _commander(bus):  # noqa: ANN001
@@ -47,12 +56,12 @@ def _spread(states: list[JointState]) -> float:
     return float(np.max(q.max(axis=0) - q.min(axis=0)))
 
 
-def test_estop_survives_sigkill_and_restart(bus, start_service, references):
+def test_estop_survives_sigkill_and_restart(bus, start_service, references, talos):
     start_service("sim")
     status = bus.collect("servo/status", ServoStatus)
     servo = start_service("servo", *SERVO, timeout=60)
     command = _commander(bus)
-    references()
+    references(_wave(talos))
     status.wait_for(lambda m: m.mode == "tracking", 60)
     command("estop")
     status.wait_for(lambda m: m.mode == "estop", 10)
@@ -81,12 +90,12 @@ def test_estop_survives_sigkill_and_restart(bus, start_service, references):
     assert (bus.state_dir / "servo-talos-servo.json").is_file()
 
 
-def test_stop_and_crash_restart_halted_and_a_clean_restart_auto_starts(bus, start_service, references):
+def test_stop_and_crash_restart_halted_and_a_clean_restart_auto_starts(bus, start_service, references, talos):
     start_service("sim")
     status = bus.collect("servo/status", ServoStatus)
     servo = start_service("servo", *SERVO, timeout=60)
     command = _commander(bus)
-    references()
+    references(_wave(talos))
     status.wait_for(lambda m: m.mode == "tracking", 60)
     # a stop, then SIGKILL: halted after the restart, resume needed
     command("stop")
