@@ -56,6 +56,7 @@ def _base(suffix: str, state: JointState | None):  # noqa: ANN202
 
 
 def _arm_spread(states: list[JointState]) -> float:
+    states = [s for s in states if s.header.source == "sim"]  # not the fuzzer's own (valid, odd) states
     keep = [i for i, n in enumerate(states[0].names) if "gripper" not in n and "hand" not in n]
     q = np.array([s.q for s in states])[:, keep]
     return float(np.max(q.max(axis=0) - q.min(axis=0)))
@@ -71,7 +72,9 @@ def test_fuzzed_inputs_are_counted_and_never_crash_or_move(bus, start_service, s
         if service == "servo":
             start_service("sim")
         proc = start_service(service, *args, timeout=60)
-        robot_state = state_col.wait_for(lambda m: True, 30)
+        state_col.wait_for(lambda m: True, 30)
+        time.sleep(2.0)  # the robot settles from its start pose
+        robot_state = state_col.messages[-1]
         states = state_col
     else:
         proc = start_service(service, *args, timeout=60)
