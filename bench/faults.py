@@ -39,7 +39,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from kagami.protocol import BY_NAME, JointCommand, ServiceHealth, ServoCommand, ServoStatus
+from kagami.protocol import BY_NAME, JointCommand, JointReference, ServiceHealth, ServoCommand, ServoStatus
 from kagami.protocol.examples import example
 
 TESTS = Path(__file__).resolve().parents[1] / "tests"
@@ -87,8 +87,10 @@ class Bench:
         self.commands: Collector[JointCommand] = bus.collect("robot/command", JointCommand)
         self.health: Collector[ServiceHealth] = bus.collect("health/servo", ServiceHealth)
         self.pub = bus.publisher("servo/command", ServoCommand)
+        self.references: Collector[JointReference] = bus.collect("retarget/reference", JointReference)
         self.kills = 0
-        self.steps: list[float] = []
+        self.steps: dict[str, float] = {}
+        self.reasons: list[str] = []
 
     def send(self, action: str) -> int:
         t0 = time.monotonic_ns()
@@ -111,11 +113,11 @@ class Bench:
                 continue
         raise TimeoutError("servo not tracking")
 
-    def take_steps(self) -> None:
-        """Fold the commands collected so far into the step statistics."""
+    def take_steps(self, phase: str) -> None:
+        """The largest per-tick command step of the commands collected since the last call."""
         cmds = list(self.commands.messages)
         self.commands.clear()
-        self.steps.append(max_step(cmds))
+        self.steps[phase] = max(self.steps.get(phase, 0.0), max_step(cmds))
 
     def estop_trial(self) -> tuple[float, float]:
         self.status.clear()
@@ -124,18 +126,23 @@ class Bench:
         received = (time.monotonic_ns() - t0) / 1e6
         return received, (m.header.stamp_ns - t0) / 1e6
 
-    def halt_after(self, sig_fn, back_fn) -> tuple[float, float]:  # noqa: ANN001
-        """(halt_ms, recover_s) of one upstream fault."""
+    def halt_after(self, sig_fn, back_fn, *, restarted: bool = False) -> tuple[float, float]:  # noqa: ANN001
+        """(halt_ms, recover_s) of one upstream fault: the halt's stamp after the signal; tracking
+        again after the service is back (SIGCONT; or, ``restarted``, its first reference)."""
         self.status.clear()
         t0 = time.monotonic_ns()
         sig_fn()
         m = self.status.wait_for(lambda m: m.mode == "halted", 30)
+        self.reasons.append(m.reason)
         halt_ms = (m.header.stamp_ns - t0) / 1e6
         time.sleep(0.5)
-        t1 = time.monotonic()
+        self.references.clear()
+        t1 = time.monotonic_ns()
         back_fn()
+        if restarted:
+            t1 = self.references.wait_for(lambda r: r.header.stamp_ns > t1, 60).header.stamp_ns
         self.tracking(60)
-        return halt_ms, time.monotonic() - t1
+        return halt_ms, (time.monotonic_ns() - t1) / 1e9
 
 
 def main() -> int:
@@ -163,7 +170,9 @@ def main() -> int:
         upstream = Upstream(bus)
         b.status.wait_for(lambda m: m.mode == "tracking", 60)
         time.sleep(1.0)
-        b.take_steps()
+        b.take_steps("start")
+        time.sleep(3.0)
+        b.take_steps("tracking")
 
         # 1. the e-stop under load
         busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
@@ -173,9 +182,10 @@ def main() -> int:
             r, s = b.estop_trial()
             received.append(r)
             at_servo.append(s)
-            b.take_steps()
+            b.take_steps("estop")
             b.tracking()
             time.sleep(0.3)
+            b.take_steps("resume")
         for p in busy:
             p.kill()
             p.wait()
@@ -188,7 +198,7 @@ def main() -> int:
             servo.kill()
             b.kills += 1
             bus.wait_alive("servo", False, 30)
-            b.take_steps()
+            b.take_steps("estop")
             b.status.clear()
             procs.remove(servo)
             servo = ServiceProcess(bus, "servo", SERVO).wait_alive(60)
@@ -202,14 +212,14 @@ def main() -> int:
             lost += int(first.mode != "estop" or not still or any(m.mode != "estop" for m in b.status.messages))
             b.tracking(30)
             time.sleep(1.2)
-            b.take_steps()
+            b.take_steps("resume")
 
         # 3. upstream and robot faults
         halts, recovers = [], []
         h, r = b.halt_after(lambda: upstream.signal(signal.SIGSTOP), lambda: upstream.signal(signal.SIGCONT))
         halts.append(h)
         recovers.append(r)
-        b.take_steps()
+        b.take_steps("upstream_stop")
 
         def kill_upstream() -> None:
             upstream.signal(signal.SIGKILL)
@@ -218,14 +228,14 @@ def main() -> int:
         def restart_upstream() -> None:
             upstream.proc.wait(5)
             upstream.start()
-        h, r = b.halt_after(kill_upstream, restart_upstream)
+        h, r = b.halt_after(kill_upstream, restart_upstream, restarted=True)
         halts.append(h)
         recovers.append(r)
         time.sleep(1.2)
-        b.take_steps()
+        b.take_steps("upstream_kill")
         sim_halt, sim_recover = b.halt_after(lambda: sim.signal(signal.SIGSTOP), lambda: sim.signal(signal.SIGCONT))
         time.sleep(1.2)
-        b.take_steps()
+        b.take_steps("sim_stop")
 
         # 4. fuzzing the servo's inputs (tracking meanwhile: the stream goes on)
         before = b.health.wait_for(lambda m: True, 10).counters
@@ -251,18 +261,20 @@ def main() -> int:
             after = b.health.messages[-1].counters
         uncounted = sum(max(0, expected[k] - (after.get(f"decode_errors:{k}", 0) - before.get(f"decode_errors:{k}", 0)))
                         for k in FUZZ_KEYS)
-        b.take_steps()
+        b.take_steps("fuzz")
         crashes = sum(p.proc.poll() is not None for p in procs)
-        jump = max(b.steps)
+        jump = max(b.steps.values())
         print(f"estop_ms received: p50 {np.median(received):.1f} max {max(received):.1f}; at the servo's stamp: "
               f"p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} (busy loops: {args.busy})")
         print(f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
-              f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s")
+              f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s; halt reasons {b.reasons}")
+        print("largest per-tick command step by phase, rad: " + ", ".join(f"{k} {v:.4f}" for k, v in b.steps.items()))
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
         print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
               f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} halt_ms_p99={p99(halts):.0f} "
               f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
+              f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
               f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "
               f"unauthorized_accepted=na")
         return 0

@@ -46,15 +46,16 @@ def test_tick_tracks_halts_on_stale_reference_and_estop_holds(core, talos):
     k = 6
     while core.mode.mode == "tracking":
         _state(core, k, q0)
-        core.tick(k * P + 3)
+        last = core.tick(k * P + 3)
         k += 1
     assert core.mode.reason == "reference stale" and (k - 5) * P / 1e9 == pytest.approx(0.1, abs=0.011)
     core.on_command("estop")
     _state(core, k, q0 + 0.01)
     res = core.tick(k * P + 3)
     assert core.mode.mode == "estop" and res.tau is None
-    # the posture latched when the e-stop arrived (the newest state then), not at the tick: the unit holds it
-    np.testing.assert_allclose(res.position, q0)
+    # the position last commanded when the e-stop arrived (no step: the unit already holds it,
+    # gravity offset included), latched then, not at the tick; the unit holds it
+    np.testing.assert_allclose(res.position, last.position)
     np.testing.assert_allclose(res.velocity, 0.0)
     c = core.counters()
     assert c["position_holds"] >= 1 and c["mode_changes"] == 3

@@ -215,6 +215,11 @@ class ServoCore:
         self._estop_q: np.ndarray | None = None
         """The posture an e-stop latched on arrival (held from then on)."""
         self._state_was_fresh = True
+        self._pos_hold: np.ndarray | None = None
+        """The target of the current position hold outside estop (no trustworthy state)."""
+        self._last_cmd: np.ndarray | None = None
+        """The position last commanded: what a position hold holds (the unit already tracks it, gravity
+        offset included, so the hold starts without a step and the robot does not sag)."""
         self.grid = TickGrid(cfg.robot_period_s, cfg.lead_s, unit_delay_s=cfg.unit_delay_s)
         self.lead_s = cfg.lead_s
         self._state_map = NameMap(self.names, allow_extra=True)
@@ -297,7 +302,7 @@ class ServoCore:
             self._estop_seq += 1
             self._commands.append("estop")
             if self._state is not None and (self._estop_q is None or self.mode.mode != "estop"):
-                self._estop_q = self._state.q.copy()
+                self._estop_q = self._hold_target(self._state.q)
             return None if self._estop_q is None else self._estop_q.copy()
 
     def estop_pending(self) -> bool:
@@ -362,6 +367,17 @@ class ServoCore:
 
     def tick(self, now_ns: int) -> TickResult | None:
         """One servo period; None until a first robot state has arrived."""
+        res = self._tick(now_ns)
+        if res is not None:
+            self._last_cmd = res.position
+        return res
+
+    def _hold_target(self, q: np.ndarray) -> np.ndarray:
+        """What a position hold commands: the last commanded position (no step, no sag), else ``q``."""
+        last = self._last_cmd
+        return (q if last is None or last.shape != q.shape else last).copy()
+
+    def _tick(self, now_ns: int) -> TickResult | None:
         drained = self._drain()
         if drained is None:
             return None
@@ -386,6 +402,7 @@ class ServoCore:
         if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
             return self._late_state_hold(s, changed, now_ns)
         self._states_back(now_ns)
+        self._pos_hold = None
         if mode == "tracking":
             assert ref is not None
             torque = self._tracking(s, t, ref, now_ns)
@@ -448,6 +465,7 @@ class ServoCore:
         self._state_was_fresh = state_fresh
         if back and self.mode.mode in ("estop", "halted"):
             self._hold = q.copy()
+            self._last_cmd = self._pos_hold = None
             with self._lock:
                 if self.mode.mode == "estop":
                     self._estop_q = q.copy()
@@ -455,14 +473,17 @@ class ServoCore:
 
     def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
         """Estop, or no trustworthy state: the robot's own position loop holds the latched posture."""
-        if self._hold is None:
-            self._hold = q.copy()
         if self.mode.mode == "estop":
             with self._lock:
                 if self._estop_q is None:
-                    self._estop_q = self._hold.copy()
+                    self._estop_q = self._hold_target(q)
+                target = self._estop_q
+        else:
+            if self._pos_hold is None:
+                self._pos_hold = self._hold_target(q)
+            target = self._pos_hold
         self.stats["position_holds"] += 1
-        return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
+        return TickResult(target.copy(), np.zeros_like(target), None, changed, trace)
 
     def _late_state_hold(self, s: Sample, changed: bool, now_ns: int) -> TickResult:
         """The robot state is late (a stalled robot, sim or link) but not yet stale: command no torque
@@ -472,7 +493,7 @@ class ServoCore:
         if self._late_since_ns is None:
             self._late_since_ns = now_ns
         if self._late_hold is None:
-            self._late_hold = (self._hold if self.mode.mode == "halted" and self._hold is not None else s.q).copy()
+            self._late_hold = self._hold_target(s.q)
             self.stats["state_late_holds"] += 1
         return TickResult(self._late_hold.copy(), np.zeros_like(self._late_hold), None, changed, s.trace)
 
@@ -544,9 +565,7 @@ class ServoCore:
             self._blend = Blend(q.copy(), now_ns, self.cfg.blend_s)
             self._hold = None
         elif mode in ("halted", "estop"):
-            with self._lock:
-                latched = self._estop_q if mode == "estop" else None
-            self._hold = (q if latched is None else latched).copy()
+            self._hold = q.copy()
             self._blend = None
             if mode == "halted":
                 self.fifo.clear()
