@@ -215,6 +215,9 @@ class ServoCore:
         self._estop_q: np.ndarray | None = None
         """The posture an e-stop latched on arrival (held from then on)."""
         self._state_was_fresh = True
+        self._ref_source: str | None = None
+        self._ref_gone = False
+        """The references' publisher left the bus (its liveliness token is gone): stale at once."""
         self._pos_hold: np.ndarray | None = None
         """The target of the current position hold outside estop (no trustworthy state)."""
         self._last_cmd: np.ndarray | None = None
@@ -286,6 +289,16 @@ class ServoCore:
         if not self.fifo.push(s, source=source, seq=seq, stamp_ns=stamp_ns, arrival_ns=recv_ns):
             self.stats["ref_rejected"] += 1
             raise ValueError(f"reference out of order (seq {seq} from {source})")
+        self._ref_source, self._ref_gone = source, False
+
+    def on_source_gone(self, service: str) -> bool:
+        """A service left the bus (its liveliness token vanished: a crash or SIGKILL is seen within
+        milliseconds). When it published the references, they are stale from the next tick on,
+        without waiting for ``ref_timeout_s``; True when it did."""
+        if service != self._ref_source:
+            return False
+        self._ref_gone = True
+        return True
 
     def on_command(self, action: modes.Command) -> None:
         if action == "estop":
@@ -388,7 +401,7 @@ class ServoCore:
         t, fault = self._dynamics(drained, observe=state_fresh)
         ref = self.fifo.pop()
         last = self.fifo.last_arrival_ns()
-        ref_fresh = self._ref_age.fresh(last, now_ns, self.cfg.ref_timeout_s) and ref is not None
+        ref_fresh = self._ref_age.fresh(last, now_ns, self.cfg.ref_timeout_s) and ref is not None and not self._ref_gone
         inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
                                   contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
         changed = self._update_mode(inputs, drained.commands, s.q, now_ns)

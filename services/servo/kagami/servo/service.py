@@ -91,6 +91,7 @@ class ServoService:
         node.subscribe("robot/state", JointState, self._on_state)
         node.subscribe("hands/command", HandCommand, self._on_hands)
         node.subscribe("servo/command", ServoCommand, self._on_command)
+        node.watch_alive(self._on_alive)
         node.add_counters(self.core.counters)
         if self.core.mode.mode != "halted" or not self.core.mode.auto_start:
             node.log.warning(f"servo starts {self.core.mode.mode}: {self.core.mode.reason}",
@@ -172,6 +173,11 @@ class ServoService:
         self.hands_pub.put(HandCommand(header=self.hands_pub.header(msg.header.trace()), side=msg.side,
                                        action=msg.action, closure=msg.closure))
         self.node.metrics.count("hand_commands_passed")
+
+    def _on_alive(self, service: str, alive: bool) -> None:
+        if not alive and self.core.on_source_gone(service):
+            self.node.metrics.count("reference_source_lost")
+            self.node.log.warning(f"reference source {service} left the bus: references stale")
 
     def _on_command(self, msg: ServoCommand) -> None:
         if msg.action == "estop":
