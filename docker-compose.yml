@@ -102,7 +102,15 @@ services:
   servo:
     <<: *kagami
     command: ["python", "-m", "kagami.servo"]
-    environment: *env
+    environment:
+      <<: *env
+      # the operator's e-stop/stop latch survives a crash and restart of the container (issue 18)
+      KAGAMI_SERVO_STATE_DIR: /var/lib/kagami
+    volumes:
+      - servo-state:/var/lib/kagami
+    # SCHED_FIFO for the e-stop path and the 200 Hz loop, where the host allows it (else niceness)
+    ulimits:
+      rtprio: 20
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "servo"]
@@ -127,3 +135,6 @@ services:
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "console"]
+
+volumes:
+  servo-state: {}

@@ -115,7 +115,8 @@ WORKDIR /app
 RUN python -c "import zenoh, numpy, cv2, pinocchio, coal, viser, kagami.runtime.router, kagami.robot, kagami.clip.cli" \
  && python -c "from kagami.retarget.native import NATIVE_ERROR; assert NATIVE_ERROR is None, NATIVE_ERROR" \
  && MUJOCO_GL=egl python -c "import mujoco; mujoco.GLContext(64, 64).make_current()" \
- && useradd --create-home --home-dir /home/kagami --uid 10001 kagami
+ && useradd --create-home --home-dir /home/kagami --uid 10001 kagami \
+ && install -d -o kagami -g kagami /var/lib/kagami
 
 USER kagami
 # Every service joins the router as a Zenoh client (override per service in docker-compose.yml).

@@ -19,7 +19,8 @@ from kagami.protocol import JointCommand, JointState, ServoCommand, ServoStatus
 from support.commands import max_step
 from support.harness import Collector
 
-SERVO = ("--state-timeout-s", "1.0")
+SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
+"""As the e2e tests: sync and retarget starve for longer than 100 ms on a loaded machine."""
 STEP_FLOOR_RAD = 0.02
 """The per-tick step bound is the larger of this and twice the largest step of normal tracking."""
 HALT_BOUND_S = 5.0
@@ -58,7 +59,7 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service):
     def resume() -> None:
         pub.put(ServoCommand(header=pub.header(), action="resume", reason="fault test"))
 
-    status.wait_for(lambda m: m.mode == "tracking", 120)
+    _back_to_tracking(status, resume, 180)  # auto-started, or (a starved first second halted it) resumed
     bound = max(STEP_FLOOR_RAD, 2.0 * max_step(_window(commands, 3.0)))
     for name in ("perception", "sync", "retarget"):
         for sig in (signal.SIGSTOP, signal.SIGKILL):

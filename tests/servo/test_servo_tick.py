@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from kagami.robot import default_params_path
+from kagami.servo import modes
 from kagami.servo.core import CoreConfig, ServoCore
 from kagami.servo.timing import TickGrid
 from kagami.servo.transformer import UnitParams, unit_torque
@@ -91,3 +92,99 @@ def test_tick_grid_horizon():
     assert grid.horizon_s(state, phase + 50 * P + 1_000_000) == pytest.approx(0.0085)  # just missed it
     grid.observe(10**12, 10**9)  # a remote clock: stamps not comparable
     assert grid.horizon_s(state, state) == 0.004
+
+
+def _tracking(core, q0, ticks=5):  # noqa: ANN001
+    for k in range(1, ticks + 1):
+        _state(core, k, q0)
+        _ref(core, k, q0)
+        res = core.tick(k * P + 3)
+    assert core.mode.mode == "tracking"
+    return res
+
+
+def test_estop_latches_on_arrival_and_overrides_a_tick_already_running(core, talos):
+    """The safety path (issue 18): the e-stop is latched by the thread that delivers it, with the
+    last commanded position as its hold; a tick that drained its inputs before it came produces
+    a command the service replaces by that hold; the next tick applies it."""
+    q0 = talos.q_reference
+    last = _tracking(core, q0)
+    assert not core.estop_pending() and core.latch == "none"
+    hold = core.latch_estop()
+    np.testing.assert_allclose(hold, last.position)
+    assert core.estop_pending()
+    over = core.estop_hold(last)
+    np.testing.assert_allclose(over.position, last.position)
+    np.testing.assert_allclose(over.velocity, 0.0)
+    _state(core, 6, q0 + 0.02)
+    res = core.tick(6 * P + 3)
+    assert core.mode.mode == "estop" and core.latch == "estop" and not core.estop_pending()
+    np.testing.assert_allclose(res.position, last.position)
+    assert core.counters()["estop_overrides"] == 1
+
+
+def test_a_servo_started_latched_ignores_fresh_references(core, talos):
+    unit = UnitParams.load(default_params_path("talos"))
+    latched = ServoCore(talos.dynamics, unit, talos.limits(unit), CoreConfig(adaptive_lead=False, lead_s=0.0),
+                        start=modes.ModeState("estop", "e-stop latched before restart"), latch="estop")
+    q0 = talos.q_reference
+    for k in range(1, 30):
+        _state(latched, k, q0)
+        _ref(latched, k, q0)
+        res = latched.tick(k * P + 3)
+        assert latched.mode.mode == "estop" and res.tau is None
+        np.testing.assert_allclose(res.position, q0)  # no last command: the measured posture
+    latched.on_command("reset")
+    _state(latched, 30, q0)
+    _ref(latched, 30, q0)
+    latched.tick(30 * P + 3)
+    assert latched.mode.mode == "halted" and latched.latch == "stop"
+
+
+def test_hold_is_relatched_where_the_robot_is_after_a_state_outage(core, talos):
+    """A restarted robot (a sim back at its start pose) is held where it is, not driven back."""
+    q0 = talos.q_reference
+    _tracking(core, q0)
+    core.on_command("estop")
+    _state(core, 6, q0)
+    core.tick(6 * P + 3)
+    assert core.mode.mode == "estop"
+    t = 6 * P + 3 + int(3e9)  # no state for 3 s: stale (timeout + wall margin)
+    core.tick(t)
+    _state(core, 2000, q0 + 0.05)  # the robot is back, elsewhere
+    res = core.tick(t + P)
+    assert core.mode.mode == "estop"
+    np.testing.assert_allclose(res.position, q0 + 0.05)
+    assert core.counters()["hold_relatched"] == 1
+
+
+def test_references_are_stale_at_once_when_their_source_leaves(core, talos):
+    q0 = talos.q_reference
+    _tracking(core, q0)
+    assert not core.on_source_gone("someone-else")
+    assert core.on_source_gone("r")
+    _state(core, 6, q0)
+    core.tick(6 * P + 3)
+    assert core.mode.mode == "halted" and core.mode.reason == "reference stale"
+
+
+def test_one_far_future_stamp_does_not_lock_out_the_real_streams(core, talos):
+    """A state or reference stamped far ahead (a fuzzer, a clock jump) is accepted, the real stream
+    is then refused as out of order — but only until the servo has halted on it (the timeouts):
+    then it re-synchronises and the servo can resume."""
+    q0 = talos.q_reference
+    _tracking(core, q0)
+    n = len(q0)
+    far = 10**18
+    core.on_state(list(core.names), q0.tolist(), [0.0] * n, [0.0] * n, stamp_ns=far, recv_ns=6 * P)
+    z = [0.0] * n
+    core.on_reference(list(core.names), q0.tolist(), z, z, source="r", seq=10**12, stamp_ns=far, recv_ns=6 * P)
+    with pytest.raises(ValueError, match="out of order"):
+        _state(core, 7, q0)
+    with pytest.raises(ValueError, match="out of order"):
+        _ref(core, 7, q0)
+    k = 6 + int(0.6e9 / P)  # past both timeouts
+    _state(core, k, q0)
+    _ref(core, k, q0)
+    c = core.counters()
+    assert c["state_resynced"] == 1 and c["ref_out_of_order"] == 1

@@ -9,8 +9,8 @@ the mode state machine (``modes``); then the torque of the current mode —
   from the posture at resume (``blend``);
 * floating: gravity compensation only;
 * halted: computed torque holding the posture at halt time with zero velocity;
-* estop, or no trustworthy state (stale, non-finite result): a direct position hold of the latched
-  posture — the robot's own position loop holds it, no model involved;
+* estop, or no trustworthy state (stale, non-finite result): a direct position hold of the position
+  last commanded — the robot's own position loop holds it, no model involved;
 
 saturation (``safety``) and the torque-to-position transformer (``transformer``). Inputs arrive on
 other threads (``on_state``/``on_reference``/``on_command`` only store them); everything else runs
@@ -65,8 +65,8 @@ class CoreConfig:
         "help": "a robot state older than this makes the servo hold position and halt "
                 "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)"})
     state_hold_s: float = field(default=0.05, metadata={
-        "help": "a robot state older than this (but not yet stale): hold the posture of the "
-                "last state by the robot's position loop until states come back, mode kept"})
+        "help": "a robot state older than this (but not yet stale): the robot's position loop "
+                "holds the position last commanded until states come back, mode kept"})
     blend_s: float = field(default=1.0, metadata={
         "help": "duration of the smooth blend from the current posture on resume, s"})
     fifo_depth: int = field(default=1, metadata={
@@ -203,7 +203,8 @@ class ServoCore:
         self.gains = Gains.critical(cfg.kp)
         self.strategy: Strategy = cfg.strategy
         n = len(self.names)
-        self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
+        self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity,
+                                                  resync_ns=int(cfg.ref_timeout_s * 1e9))
         self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
         self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
         self.mode = start or modes.ModeState(auto_start=cfg.auto_start)
@@ -251,7 +252,8 @@ class ServoCore:
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
-                      "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0}
+                      "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0,
+                      "state_resynced": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -267,8 +269,13 @@ class ServoCore:
                    recv_ns, trace, sample_ns)
         with self._lock:
             if self._state is not None and stamp_ns <= self._state.stamp_ns:
-                self.stats["state_rejected"] += 1
-                raise ValueError("robot state out of order (stamp not newer than the last one)")
+                # one state stamped far in the future (a fuzzer, a robot whose clock jumped) must not
+                # lock out the real stream for good: once the last accepted state is older than the
+                # state timeout (the servo has halted on it), the stream re-synchronises on the new one
+                if recv_ns - self._state.recv_ns <= self.cfg.state_timeout_s * 1e9:
+                    self.stats["state_rejected"] += 1
+                    raise ValueError("robot state out of order (stamp not newer than the last one)")
+                self.stats["state_resynced"] += 1
             self._state = s
             if len(self._backlog) == self._backlog.maxlen:
                 self.stats["observer_states_dropped"] += 1
@@ -485,7 +492,8 @@ class ServoCore:
             self.stats["hold_relatched"] += 1
 
     def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
-        """Estop, or no trustworthy state: the robot's own position loop holds the latched posture."""
+        """Estop, or no trustworthy state: the robot's own position loop holds the e-stop's latched
+        target, or else the position last commanded when the hold began."""
         if self.mode.mode == "estop":
             with self._lock:
                 if self._estop_q is None:

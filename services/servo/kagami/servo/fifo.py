@@ -9,7 +9,9 @@ most ``depth`` entries stay queued: a burst of arrivals would otherwise leave th
 latency) raised for good, since one entry arrives and one leaves per tick; the surplus oldest
 entries are skipped (*drained*, counted), so the FIFO adds at most ``depth + 1`` ticks of latency.
 Entries older than the last accepted one from the same source (by sequence number and stamp) are
-rejected as out of order. Thread safe: pushes come from network threads, pops from the loop.
+rejected as out of order — unless the last accepted one from that source arrived more than
+``resync_ns`` ago (one far-future entry must not lock a source out for good: the servo has halted
+on the stale stream by then, and the stream re-synchronises). Thread safe: pushes come from network threads, pops from the loop.
 """
 
 from __future__ import annotations
@@ -35,17 +37,18 @@ class FifoCounters:
 class JitterFifo(Generic[T]):
     """Bounded FIFO that releases one entry per tick after priming to ``depth``."""
 
-    def __init__(self, depth: int = 2, capacity: int = 8) -> None:
+    def __init__(self, depth: int = 2, capacity: int = 8, resync_ns: int | None = None) -> None:
         if depth < 1 or capacity < depth:
             raise ValueError(f"need 1 <= depth <= capacity, got depth={depth} capacity={capacity}")
         self.depth = depth
         self.capacity = capacity
+        self.resync_ns = resync_ns
         self.counters = FifoCounters()
         self._items: deque[T] = deque()
         self._lock = threading.Lock()
         self._primed = False
         self._last: T | None = None
-        self._last_id: dict[str, tuple[int, int]] = {}
+        self._last_id: dict[str, tuple[int, int, int]] = {}
         self._last_arrival_ns: int | None = None
 
     def push(self, item: T, *, source: str, seq: int, stamp_ns: int, arrival_ns: int) -> bool:
@@ -55,10 +58,11 @@ class JitterFifo(Generic[T]):
         """
         with self._lock:
             prev = self._last_id.get(source)
-            if prev is not None and seq <= prev[0] and stamp_ns <= prev[1]:
+            if prev is not None and seq <= prev[0] and stamp_ns <= prev[1] and \
+                    (self.resync_ns is None or arrival_ns - prev[2] <= self.resync_ns):
                 self.counters.out_of_order += 1
                 return False
-            self._last_id[source] = (seq, stamp_ns)
+            self._last_id[source] = (seq, stamp_ns, arrival_ns)
             self._items.append(item)
             self.counters.pushed += 1
             self._last_arrival_ns = arrival_ns
