@@ -95,5 +95,8 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service):
     states.wait_for(lambda m: True, 30)
     held = _window(states, 2.0)
     q = np.array([s.q for s in held])
-    assert float(np.max(q.max(axis=0) - q.min(axis=0))) < 0.01  # no motion of its own before the resume
+    # no motion of its own before the resume: only the new sim settling from its start pose (~0.015
+    # rad), not driven to the old sim's posture (0.5 rad away here, before the servo stopped
+    # commanding a robot whose state is stale)
+    assert float(np.max(q.max(axis=0) - q.min(axis=0))) < 0.05
     _back_to_tracking(status, resume)

@@ -236,14 +236,14 @@ def test_late_state_holds_posture_keeps_mode_and_a_dead_robot_halts(talos):
     for k in range(1, 8):
         res = tick(k)
     assert core.mode.mode == "tracking" and res.tau is not None
-    last_q = q0 + 0.007
     k = 8
     while (k - 7) * P + 1 <= cfg.state_hold_s * 1e9:  # states stop (age (k − 7) P + 1 ns): not late yet
-        assert tick(k, state=False).tau is not None
+        last = tick(k, state=False)
+        assert last.tau is not None
         k += 1
-    held = tick(k, state=False)  # late: the robot holds the last state's posture, mode kept
+    held = tick(k, state=False)  # late: the robot holds the position last commanded (no step), mode kept
     assert held.tau is None and core.mode.mode == "tracking"
-    np.testing.assert_allclose(held.position, last_q)
+    np.testing.assert_allclose(held.position, last.position)
     np.testing.assert_allclose(held.velocity, 0.0)
     assert core.counters()["state_late_holds"] == 1
     res = tick(k + 1)  # states back: tracking torque again

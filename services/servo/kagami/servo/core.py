@@ -132,7 +132,9 @@ class Sample:
 
 @dataclass(frozen=True)
 class TickResult:
-    position: np.ndarray
+    position: np.ndarray | None
+    """None: no command this tick (the robot state is stale: nobody knows where the robot is, and
+    a restarted robot must not receive the posture of the one before; its own watchdog holds)."""
     velocity: np.ndarray | None
     tau: np.ndarray | None
     mode_changed: bool
@@ -253,7 +255,7 @@ class ServoCore:
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
                       "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0,
-                      "state_resynced": 0}
+                      "state_resynced": 0, "stale_no_command": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -388,7 +390,7 @@ class ServoCore:
     def tick(self, now_ns: int) -> TickResult | None:
         """One servo period; None until a first robot state has arrived."""
         res = self._tick(now_ns)
-        if res is not None:
+        if res is not None and res.position is not None:
             self._last_cmd = res.position
         return res
 
@@ -417,7 +419,10 @@ class ServoCore:
         self._relatch_after_outage(state_fresh, s.q)
         self.tracking_error_max = 0.0
         mode = self.mode.mode
-        if mode == "estop" or t is None or not state_fresh:
+        if not state_fresh:
+            self.stats["stale_no_command"] += 1
+            return TickResult(None, None, None, changed, s.trace)
+        if mode == "estop" or t is None:
             return self._position_hold(s.q, s.trace, changed)
         if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
             return self._late_state_hold(s, changed, now_ns)

@@ -218,6 +218,8 @@ class ServoService:
                     self.next_status_ns = now_ns + self.status_period_ns
 
     def _publish_command(self, res: TickResult) -> None:
+        if res.position is None:  # a stale robot state: no command (the robot's watchdog holds)
+            return
         with self._pub_lock:
             if self.core.estop_pending():  # an e-stop arrived during this tick: its hold, not this command
                 res = self.core.estop_hold(res)
