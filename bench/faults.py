@@ -10,6 +10,8 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
   stamp, i.e. without this process's own delivery delay); ``--trials`` times.
 * ``estop_lost``: e-stop, SIGKILL of the servo, restart: the new servo must report ``estop`` and
   command one posture (``--kills`` times).
+* ``hold_ms``: SIGKILL or SIGSTOP of the upstream → the first command of the run that tracks the
+  last reference only (header origins): the servo holds it from there.
 * ``halt_ms``: SIGKILL or SIGSTOP of the upstream → the servo's status ``halted`` (its stamp);
   ``recover_s``: the upstream back (restarted or SIGCONT) → tracking again, the operator's resume
   included. ``sim_halt_ms``: SIGSTOP of the sim → halted on the stale robot state.
@@ -76,6 +78,19 @@ class Upstream:
             self.proc.wait(5)
 
 
+def hold_start(commands: list[JointCommand], halt_ns: int) -> int | None:
+    """When the servo began holding the last reference: the stamp of the first command of the final
+    run of commands (before the halt) that all track one and the same reference (header origin)."""
+    before = [c for c in commands if c.header.stamp_ns < halt_ns and c.header.origin is not None]
+    if not before:
+        return None
+    last = before[-1].header.origin
+    i = len(before) - 1
+    while i > 0 and before[i - 1].header.origin == last:
+        i -= 1
+    return before[i].header.stamp_ns if i < len(before) - 1 else None
+
+
 def p99(values: list[float]) -> float:
     return float(np.percentile(values, 99)) if values else float("nan")
 
@@ -88,6 +103,8 @@ class Bench:
         self.health: Collector[ServiceHealth] = bus.collect("health/servo", ServiceHealth)
         self.pub = bus.publisher("servo/command", ServoCommand)
         self.references: Collector[JointReference] = bus.collect("retarget/reference", JointReference)
+        self.cmd_log: Collector[JointCommand] = bus.collect("robot/command", JointCommand)
+        self.holds: list[float] = []
         self.kills = 0
         self.steps: dict[str, float] = {}
         self.reasons: list[str] = []
@@ -130,11 +147,15 @@ class Bench:
         """(halt_ms, recover_s) of one upstream fault: the halt's stamp after the signal; tracking
         again after the service is back (SIGCONT; or, ``restarted``, its first reference)."""
         self.status.clear()
+        self.cmd_log.clear()
         t0 = time.monotonic_ns()
         sig_fn()
         m = self.status.wait_for(lambda m: m.mode == "halted", 30)
         self.reasons.append(m.reason)
         halt_ms = (m.header.stamp_ns - t0) / 1e6
+        hold = hold_start(list(self.cmd_log.messages), m.header.stamp_ns)
+        if hold is not None:
+            self.holds.append((hold - t0) / 1e6)
         time.sleep(0.5)
         self.references.clear()
         t1 = time.monotonic_ns()
@@ -266,13 +287,14 @@ def main() -> int:
         jump = max(b.steps.values())
         print(f"estop_ms received: p50 {np.median(received):.1f} max {max(received):.1f}; at the servo's stamp: "
               f"p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} (busy loops: {args.busy})")
-        print(f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
+        print(f"hold_ms (last reference held) upstream: {[round(x, 1) for x in b.holds[:2]]}; "
+              f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
               f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s; halt reasons {b.reasons}")
         print("largest per-tick command step by phase, rad: " + ", ".join(f"{k} {v:.4f}" for k, v in b.steps.items()))
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
         print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
-              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} halt_ms_p99={p99(halts):.0f} "
+              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
               f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
               f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
               f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "

@@ -188,3 +188,32 @@ def test_one_far_future_stamp_does_not_lock_out_the_real_streams(core, talos):
     _ref(core, k, q0)
     c = core.counters()
     assert c["state_resynced"] == 1 and c["ref_out_of_order"] == 1
+
+
+def test_a_teleporting_reference_is_followed_at_the_velocity_limit(core, talos):
+    """A reference jumping 0.5 rad in one frame moves the tracked reference by at most
+    q̇_max · dt per tick, so the command stays continuous (issue 18: 0.33 rad steps before)."""
+    from kagami.servo.safety import slew_limit
+
+    q, n = slew_limit(np.array([1.0, -1.0, 0.1]), np.zeros(3), np.array([0.2, 0.2, 0.2]))
+    np.testing.assert_allclose(q, [0.2, -0.2, 0.1])
+    assert n == 2 and slew_limit(q, None, np.zeros(3))[1] == 0
+    q0 = talos.q_reference
+    cfg = CoreConfig(adaptive_lead=False, lead_s=0.0, blend_s=0.001)
+    unit = UnitParams.load(default_params_path("talos"))
+    c = ServoCore(talos.dynamics, unit, talos.limits(unit), cfg)
+    for k in range(1, 8):
+        _state(c, k, q0)
+        _ref(c, k, q0)
+        c.tick(k * P + 3)
+    assert c.mode.mode == "tracking"
+    j = list(c.names).index("arm_left_4_joint")
+    jumped = q0.copy()
+    jumped[j] -= 0.5
+    _state(c, 8, q0)
+    _ref(c, 8, jumped)
+    c.tick(8 * P + 3)
+    assert c.counters()["ref_slew_limited"] == 1
+    assert c._slew_prev is not None  # noqa: SLF001
+    tracked = c._slew_prev[0]  # noqa: SLF001
+    assert abs(tracked[j] - q0[j]) == pytest.approx(c.limits.qd_max[j] * P / 1e9)

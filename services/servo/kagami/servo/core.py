@@ -33,7 +33,8 @@ from .control import Gains, computed_torque, gravity_compensation, resolved_acce
 from .dynamics import Dynamics, Terms
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
-from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
+from .safety import (Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque,
+                     slew_limit)
 from .staleness import InputAge
 from .timing import TickGrid
 from .transformer import Strategy, UnitParams, interval_mean_torque, transform
@@ -221,6 +222,8 @@ class ServoCore:
         self._ref_source: str | None = None
         self._ref_gone = False
         """The references' publisher left the bus (its liveliness token is gone): stale at once."""
+        self._slew_prev: tuple[np.ndarray, int] | None = None
+        """The reference tracked at the previous tick and when (the slew limit's origin)."""
         self._pos_hold: np.ndarray | None = None
         """The target of the current position hold outside estop (no trustworthy state)."""
         self._last_cmd: np.ndarray | None = None
@@ -255,7 +258,8 @@ class ServoCore:
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
                       "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0,
-                      "state_resynced": 0, "stale_no_command": 0}
+                      "state_resynced": 0, "stale_no_command": 0,
+                      "ref_slew_limited": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -544,10 +548,23 @@ class ServoCore:
                 self._blend = None
             else:
                 q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
+        q_r = self._slew(q_r, now_ns)
         alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
         tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(q_r, qd_r, s.q, s.qd)
         self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
         return ModeTorque(tau, alpha, ref.trace)
+
+    def _slew(self, q_r: np.ndarray, now_ns: int) -> np.ndarray:
+        """The reference moved at most the velocity limit times the time since the last tick."""
+        prev = self._slew_prev
+        if prev is None:
+            out = q_r
+        else:
+            dt = max((now_ns - prev[1]) / 1e9, 1.0 / self.cfg.rate_hz)
+            out, n = slew_limit(q_r, prev[0], self.limits.qd_max * dt)
+            self.stats["ref_slew_limited"] += int(n > 0)
+        self._slew_prev = (out, now_ns)
+        return out
 
     def _floating(self, s: Sample, t: Terms) -> ModeTorque:
         """Gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
@@ -587,6 +604,7 @@ class ServoCore:
         return TickResult(pos, vel, tau, changed, m.trace)
 
     def _enter(self, mode: str, q: np.ndarray, now_ns: int) -> None:
+        self._slew_prev = None
         if mode == "tracking":
             self._blend = Blend(q.copy(), now_ns, self.cfg.blend_s)
             self._hold = None

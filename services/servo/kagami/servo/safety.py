@@ -52,6 +52,20 @@ def clamp_reference(limits: Limits, q: np.ndarray, qd: np.ndarray) -> tuple[np.n
     return qc, qdc, clamped
 
 
+def slew_limit(q: np.ndarray, prev: np.ndarray | None, max_step: np.ndarray) -> tuple[np.ndarray, int]:
+    """Bound the reference's change since the previous tick to ``max_step`` per joint (the velocity
+    limit times the time since that tick); returns (q, limited joint count).
+
+    A reference that teleports (keypoints jumping between frames, measured: a 0.33 rad step of the
+    command in one tick through the whole chain) is followed at the velocity limit instead: the
+    tracking error, and with it the torque and the command, stay continuous.
+    """
+    if prev is None:
+        return q, 0
+    out = np.clip(q, prev - max_step, prev + max_step)
+    return out, int(np.count_nonzero(out != q))
+
+
 def saturate_torque(limits: Limits, tau: np.ndarray) -> tuple[np.ndarray, int]:
     """Clamp the desired torque to ±tau_max; returns (tau, saturated joint count)."""
     out = np.clip(tau, -limits.tau_max, limits.tau_max)
