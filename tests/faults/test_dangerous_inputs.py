@@ -98,7 +98,9 @@ def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service):
         commands.clear()
         time.sleep(3.0)
         bound = max(STEP_FLOOR_RAD, 2.0 * max_step(list(commands.messages)))
-        steps = {}
+        steps: dict[str, float] = {}
+        modes_seen: dict[str, list] = {}
+        where: dict[str, tuple] = {}
         for what, shape in (("teleporting keypoints", teleport), ("targets out of reach", out_of_reach)):
             commands.clear()
             op.shape = shape
@@ -106,6 +108,12 @@ def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service):
             op.shape = lambda pts, k: pts
             time.sleep(2.0)
             steps[what] = max_step(list(commands.messages))
+            modes_seen[what] = sorted({(m.mode, m.reason) for m in status.messages[-60:]})
+            cm = list(commands.messages)
+            pos = np.array([c.position for c in cm])
+            d = np.abs(np.diff(pos, axis=0))
+            i, jj = np.unravel_index(np.argmax(d), d.shape)
+            where[what] = (cm[0].names[jj], float(d[i, jj]), i, len(cm))
         commands.clear()
         for _ in range(3):  # huge nudges, straight to sync (speech caps its own)
             speech.put(SpeechCommand(header=speech.header(), text="move right hand forward 500 cm",
@@ -117,7 +125,7 @@ def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service):
         time.sleep(4.0)
         steps["huge nudges, 100 again"] = max_step(list(commands.messages))
         for what, step in steps.items():
-            assert step <= bound, (what, step, bound)
+            assert step <= bound, (what, step, bound, modes_seen.get(what), where.get(what))
         for p in procs:
             assert p.proc.poll() is None, f"{p.service} exited:\n{p.output()[-3000:]}"
         for name, col in health.items():  # every service still reports, without tick errors

@@ -107,6 +107,10 @@ class CoreConfig:
         "help": "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
                 "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
                 "gravity compensation"})
+    command_step_scale: float = field(default=2.0, metadata={
+        "help": "the position command moves at most this times the joint's velocity limit times the "
+                "tick period per tick (mode switches and saturation flips are ramped, not stepped); "
+                "0 = unbounded"})
     ref_acc_max: float = field(default=30.0, metadata={
         "help": "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
                 "second differences spike under load); 0 = unbounded"})
@@ -259,7 +263,7 @@ class ServoCore:
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
                       "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0,
                       "state_resynced": 0, "stale_no_command": 0,
-                      "ref_slew_limited": 0}
+                      "ref_slew_limited": 0, "command_step_bounded": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -395,8 +399,22 @@ class ServoCore:
         """One servo period; None until a first robot state has arrived."""
         res = self._tick(now_ns)
         if res is not None and res.position is not None:
+            res = self._bound_step(res)
             self._last_cmd = res.position
         return res
+
+    def _bound_step(self, res: TickResult) -> TickResult:
+        """The command moved at most ``command_step_scale`` · q̇_max · dt from the last one: a switch
+        of mode (tracking → floating on a contact: the torque offset τ/k of a light wrist changes by
+        0.3 rad at once), or a saturated torque flipping sign, is ramped over a few ticks."""
+        last = self._last_cmd
+        if last is None or not self.cfg.command_step_scale > 0 or last.shape != res.position.shape:
+            return res
+        out, n = slew_limit(res.position, last, self.cfg.command_step_scale * self.limits.qd_max / self.cfg.rate_hz)
+        if not n:
+            return res
+        self.stats["command_step_bounded"] += 1
+        return replace(res, position=out)
 
     def _hold_target(self, q: np.ndarray) -> np.ndarray:
         """What a position hold commands: the last commanded position (no step, no sag), else ``q``."""
