@@ -1,8 +1,9 @@
 """Dangerous but valid inputs (issue 18): keypoints teleporting between frames, hand targets far
 out of reach, huge nudges, a burst of 100 "again" — through the real chain speech → sync →
 retarget → servo → sim, the test playing the operator's keypoints. Every service survives, the
-servo's per-tick command step stays within the bound of normal tracking (clamping, the IK's
-limits and the nudge cap absorb the rest), and tracking goes on once the inputs are normal again.
+servo's per-tick command step stays within its own bound (``command_step_scale`` · q̇_max · dt:
+the reference slew limit, clamping, the IK's limits and the nudge cap absorb the rest), and
+tracking goes on once the inputs are normal again.
 """
 
 from __future__ import annotations
@@ -15,11 +16,10 @@ import numpy as np
 from kagami.perception.synthetic import arm_poses, body_points
 from kagami.protocol import (BodyKeypoints, JointCommand, NudgeSpec, ServiceHealth, ServoCommand, ServoStatus,
                              SpeechCommand, Utterance)
-from support.commands import max_step
+from support.commands import max_step, servo_step_bound
 from support.harness import Collector
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
-STEP_FLOOR_RAD = 0.02
 
 
 class Operator:
@@ -77,7 +77,7 @@ def _tracking(status: Collector[ServoStatus], resume, timeout: float = 120.0) ->
     raise TimeoutError(f"servo not tracking within {timeout} s")
 
 
-def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service):
+def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service, talos):
     procs = [start_service("sim", timeout=60)]
     for name, args in (("servo", SERVO), ("retarget", ("--profile", "talos")), ("sync", ()), ("speech", ())):
         procs.append(start_service(name, *args, timeout=90))
@@ -97,7 +97,7 @@ def test_dangerous_but_valid_inputs_move_nothing_abruptly(bus, start_service):
         time.sleep(2.0)  # the resume blend
         commands.clear()
         time.sleep(3.0)
-        bound = max(STEP_FLOOR_RAD, 2.0 * max_step(list(commands.messages)))
+        bound = servo_step_bound(talos)
         steps: dict[str, float] = {}
         modes_seen: dict[str, list] = {}
         where: dict[str, tuple] = {}

@@ -1,8 +1,8 @@
 """SIGSTOP and SIGKILL of each upstream service in turn while a gesture plays (issue 18): the real
 stack perception (synthetic wave) → sync → retarget → servo → sim. For each fault the servo holds
 (retarget holds the last posture when its task frames stop or go invalid: perception, sync) or
-halts (retarget itself: its references stop), no per-tick command
-step exceeds the bound of normal tracking, and once the service is back (restarted after a
+halts (retarget itself: its references stop), no per-tick command step exceeds the servo's own
+bound (``command_step_scale`` · q̇_max · dt), and once the service is back (restarted after a
 SIGKILL) the servo tracks again — after the operator's resume where it halted.
 
 Timing is asserted only as a loose safety bound (CI is slow and busy); ``bench/faults.py``
@@ -17,13 +17,11 @@ import time
 import numpy as np
 
 from kagami.protocol import JointCommand, JointState, ServoCommand, ServoStatus
-from support.commands import max_step
+from support.commands import max_step, servo_step_bound
 from support.harness import Collector
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
 """As the e2e tests: sync and retarget starve for longer than 100 ms on a loaded machine."""
-STEP_FLOOR_RAD = 0.02
-"""The per-tick step bound is the larger of this and twice the largest step of normal tracking."""
 HALT_BOUND_S = 5.0
 """Loose safety bound on the servo's reaction to a dead upstream (its own timeouts are 0.1-1 s)."""
 
@@ -47,7 +45,7 @@ def _back_to_tracking(status: Collector[ServoStatus], resume, timeout: float = 6
     raise TimeoutError(f"servo not tracking again within {timeout} s: {status.messages[-1].reason}")
 
 
-def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service):
+def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos):
     procs = {"sim": start_service("sim", timeout=60)}
     for name, args in (("servo", SERVO), ("retarget", ("--profile", "talos")), ("sync", ()), ("perception", ())):
         procs[name] = start_service(name, *args, timeout=90)
@@ -61,7 +59,7 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service):
         pub.put(ServoCommand(header=pub.header(), action="resume", reason="fault test"))
 
     _back_to_tracking(status, resume, 180)  # auto-started, or (a starved first second halted it) resumed
-    bound = max(STEP_FLOOR_RAD, 2.0 * max_step(_window(commands, 3.0)))
+    bound = servo_step_bound(talos)
     for name in ("perception", "sync", "retarget"):
         for sig in (signal.SIGSTOP, signal.SIGKILL):
             commands.clear()
