@@ -5,9 +5,12 @@ recovery, command steps, and fuzzing of the servo's inputs.
 Real processes on an isolated Zenoh bus: the sim, the servo and an upstream reference source
 (``tests/servo/ref_source.py``, a stand-in retarget process publishing 200 Hz references).
 
-* ``estop_ms``: an e-stop published → the servo's ServoStatus saying ``estop`` received here, while
-  ``--busy`` CPU busy loops load the machine (``estop_servo_ms``: the same up to the status' own
-  stamp, i.e. without this process's own delivery delay); ``--trials`` times.
+* ``estop_ms``: an e-stop published by this process (normal priority) → the servo's ServoStatus
+  saying ``estop`` received here, while ``--busy`` CPU busy loops load the machine
+  (``estop_servo_ms``: the same up to the status' own stamp, without this process's own delivery
+  delay); ``estop_button_ms``: published by an e-stop button process started real-time (as a
+  button's process should be; ``tests/support/estop_button.py``) → the status' stamp, which
+  measures the servo's safety path without the loaded sender's own scheduling; ``--trials`` in all.
 * ``estop_lost``: e-stop, SIGKILL of the servo, restart: the new servo must report ``estop`` and
   command one posture (``--kills`` times).
 * ``hold_ms``: SIGKILL or SIGSTOP of the upstream → the first command of the run that tracks the
@@ -21,7 +24,7 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
   ``decode_errors`` counters.
 * ``partition_halt_ms`` and ``unauthorized_accepted`` are not measured here: ``na``.
 
-    .venv/bin/python bench/faults.py [--trials 8] [--busy 2] [--fuzz-n 1000] [--full]
+    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--full]
 
 ``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
 ``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
@@ -31,6 +34,7 @@ cmd_jump_rad_max=... partition_halt_ms=na fuzz_msgs=... crashes=... unauthorized
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -54,6 +58,37 @@ SERVO = ("--state-timeout-s", "0.5", "--ref-timeout-s", "0.1")
 FUZZ_KEYS = {"retarget/reference": "JointReference", "robot/state": "JointState", "hands/command": "HandCommand",
              "servo/command": "ServoCommand"}
 """The servo's input keys and their message types."""
+
+
+class Button:
+    """The operator's e-stop button, its own process (``tests/support/estop_button.py``), started
+    under SCHED_FIFO where permitted (``realtime``) as an e-stop button's process should be."""
+
+    def __init__(self, bus: TestBus, *, realtime: bool) -> None:
+        def favour() -> None:
+            if realtime:
+                try:
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
+                except (PermissionError, AttributeError, OSError):
+                    pass
+        self.proc = subprocess.Popen([sys.executable, str(TESTS / "support" / "estop_button.py"), *bus.client_args()],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True, preexec_fn=favour, start_new_session=True)
+        assert self.proc.stdout is not None
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("e-stop button found no servo")
+
+    def press(self, action: str) -> int:
+        """Publish ``action``; the button's monotonic clock just before its put, ns."""
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(action + "\n")
+        self.proc.stdin.flush()
+        return int(self.proc.stdout.readline().split()[2])
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(5)
 
 
 class Upstream:
@@ -136,9 +171,10 @@ class Bench:
         self.commands.clear()
         self.steps[phase] = max(self.steps.get(phase, 0.0), max_step(cmds))
 
-    def estop_trial(self) -> tuple[float, float]:
+    def estop_trial(self, button: Button | None = None) -> tuple[float, float]:
+        """(ms until this process saw the status, ms until the status' own stamp), from the put."""
         self.status.clear()
-        t0 = self.send("estop")
+        t0 = button.press("estop") if button is not None else self.send("estop")
         m = self.status.wait_for(lambda m: m.mode == "estop", 30)
         received = (time.monotonic_ns() - t0) / 1e6
         return received, (m.header.stamp_ns - t0) / 1e6
@@ -168,10 +204,13 @@ class Bench:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--trials", type=int, default=8, help="loaded e-stop trials")
+    parser.add_argument("--trials", type=int, default=12,
+                        help="loaded e-stop trials (half from this process, half from the button process)")
     parser.add_argument("--busy", type=int, default=2, help="CPU busy loops during the e-stop trials")
     parser.add_argument("--kills", type=int, default=1, help="e-stop + servo SIGKILL + restart cycles")
     parser.add_argument("--fuzz-n", type=int, default=1000, help="malformed payloads per servo input key")
+    parser.add_argument("--no-rt-button", action="store_true",
+                        help="start the e-stop button process without real-time priority")
     parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key")
     args = parser.parse_args()
     if args.full:
@@ -180,6 +219,7 @@ def main() -> int:
     bus = TestBus()
     procs: list[ServiceProcess] = []
     upstream: Upstream | None = None
+    button: Button | None = None
     busy: list[subprocess.Popen] = []
     crashes = 0
     try:
@@ -189,6 +229,7 @@ def main() -> int:
         b = Bench(bus)
         assert b.pub.wait_matched(30)
         upstream = Upstream(bus)
+        button = Button(bus, realtime=not args.no_rt_button)
         b.status.wait_for(lambda m: m.mode == "tracking", 60)
         time.sleep(1.0)
         b.take_steps("start")
@@ -198,11 +239,15 @@ def main() -> int:
         # 1. the e-stop under load
         busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
         time.sleep(1.0)
-        received, at_servo = [], []
-        for _ in range(args.trials):
-            r, s = b.estop_trial()
-            received.append(r)
-            at_servo.append(s)
+        received, at_servo, from_button = [], [], []
+        for i in range(args.trials):
+            # the same trial from this (normal priority) process and from the favoured button process
+            r, s = b.estop_trial(button if i % 2 else None)
+            if i % 2:
+                from_button.append(s)
+            else:
+                received.append(r)
+                at_servo.append(s)
             b.take_steps("estop")
             b.tracking()
             time.sleep(0.3)
@@ -285,8 +330,10 @@ def main() -> int:
         b.take_steps("fuzz")
         crashes = sum(p.proc.poll() is not None for p in procs)
         jump = max(b.steps.values())
-        print(f"estop_ms received: p50 {np.median(received):.1f} max {max(received):.1f}; at the servo's stamp: "
-              f"p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} (busy loops: {args.busy})")
+        print(f"e-stop from this process (normal priority): received p50 {np.median(received):.1f} max "
+              f"{max(received):.1f} ms; at the servo's stamp p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} ms")
+        print(f"e-stop from the button process (real-time: {not args.no_rt_button}): at the servo's stamp p50 "
+              f"{np.median(from_button):.1f} max {max(from_button):.1f} ms (busy loops: {args.busy})")
         print(f"hold_ms (last reference held) upstream: {[round(x, 1) for x in b.holds[:2]]}; "
               f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
               f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s; halt reasons {b.reasons}")
@@ -294,7 +341,7 @@ def main() -> int:
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
         print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
-              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
+              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} estop_button_ms_p99_loaded={p99(from_button):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
               f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
               f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
               f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "
@@ -305,6 +352,8 @@ def main() -> int:
             p.kill()
         if upstream is not None:
             upstream.stop()
+        if button is not None:
+            button.close()
         for p in procs:
             p.stop()
         bus.close()
