@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -11,6 +14,12 @@ import pytest
 # Offscreen rendering in-process (the simulated depth camera's tests): MuJoCo picks its OpenGL backend
 # once, when first imported, and any test module may import it first; headless, only EGL works.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The servo's latch file (e-stop/stop kept across restarts): never the user's own state dir, nor one
+# shared with another test run on this machine (a servo started by `kagami up` in a test reads it);
+# each test bus sets its own (support.harness.TestBus.state_dir).
+if "KAGAMI_SERVO_STATE_DIR" not in os.environ:
+    os.environ["KAGAMI_SERVO_STATE_DIR"] = _STATE_DIR = tempfile.mkdtemp(prefix="kagami-test-state-")
+    atexit.register(shutil.rmtree, _STATE_DIR, ignore_errors=True)
 
 from support.harness import ServiceProcess, TestBus
 
