@@ -9,8 +9,8 @@ the mode state machine (``modes``); then the torque of the current mode —
   from the posture at resume (``blend``);
 * floating: gravity compensation only;
 * halted: computed torque holding the posture at halt time with zero velocity;
-* estop, or no trustworthy state (stale, non-finite result): a direct position hold of the latched
-  posture — the robot's own position loop holds it, no model involved;
+* estop, or no trustworthy state (stale, non-finite result): a direct position hold of the position
+  last commanded — the robot's own position loop holds it, no model involved;
 
 saturation (``safety``) and the torque-to-position transformer (``transformer``). Inputs arrive on
 other threads (``on_state``/``on_reference``/``on_command`` only store them); everything else runs
@@ -26,13 +26,15 @@ from typing import Any
 
 import numpy as np
 
+from . import latch as latchmod
 from . import modes
 from .blend import Blend
 from .control import Gains, computed_torque, gravity_compensation, resolved_acceleration
 from .dynamics import Dynamics, Terms
 from .fifo import JitterFifo
 from .observer import ContactDetector, MomentumObserver
-from .safety import Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque
+from .safety import (Limits, all_finite, at_mechanical_stop, bound_acceleration, clamp_reference, saturate_torque,
+                     slew_limit)
 from .staleness import InputAge
 from .timing import TickGrid
 from .transformer import Strategy, UnitParams, interval_mean_torque, transform
@@ -64,8 +66,8 @@ class CoreConfig:
         "help": "a robot state older than this makes the servo hold position and halt "
                 "(0.5 s: the sim stalls up to 0.2-0.7 s on a loaded machine)"})
     state_hold_s: float = field(default=0.05, metadata={
-        "help": "a robot state older than this (but not yet stale): hold the posture of the "
-                "last state by the robot's position loop until states come back, mode kept"})
+        "help": "a robot state older than this (but not yet stale): the robot's position loop "
+                "holds the position last commanded until states come back, mode kept"})
     blend_s: float = field(default=1.0, metadata={
         "help": "duration of the smooth blend from the current posture on resume, s"})
     fifo_depth: int = field(default=1, metadata={
@@ -105,6 +107,10 @@ class CoreConfig:
         "help": "floating mode: mass-scaled damping d (1/s) added to gravity compensation "
                 "(τ = τ_g − d Ĥ q̇) so a pushed arm comes to rest; 0 = the paper's pure "
                 "gravity compensation"})
+    command_step_scale: float = field(default=2.0, metadata={
+        "help": "the position command moves at most this times the joint's velocity limit times the "
+                "tick period per tick (mode switches and saturation flips are ramped, not stepped); "
+                "0 = unbounded"})
     ref_acc_max: float = field(default=30.0, metadata={
         "help": "bound on the reference acceleration feed-forward q̈_r, rad/s² (retargeting's "
                 "second differences spike under load); 0 = unbounded"})
@@ -131,7 +137,9 @@ class Sample:
 
 @dataclass(frozen=True)
 class TickResult:
-    position: np.ndarray
+    position: np.ndarray | None
+    """None: no command this tick (the robot state is stale: nobody knows where the robot is, and
+    a restarted robot must not receive the posture of the one before; its own watchdog holds)."""
     velocity: np.ndarray | None
     tau: np.ndarray | None
     mode_changed: bool
@@ -150,6 +158,8 @@ class Drained:
     """Every state since the last tick, oldest first (the newest is ``state``)."""
     lost: bool
     """States were dropped from the backlog (the observer restarts)."""
+    estops: int = 0
+    """E-stops received up to this drain (all of them are among ``commands``)."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +198,10 @@ class NameMap:
 
 
 class ServoCore:
-    def __init__(self, dyn: Dynamics, unit: UnitParams, limits: Limits, cfg: CoreConfig) -> None:
+    def __init__(self, dyn: Dynamics, unit: UnitParams, limits: Limits, cfg: CoreConfig, *,
+                 start: modes.ModeState | None = None, latch: latchmod.Latch = "none") -> None:
+        """``start``: the mode at start (default: halted, auto-start per ``cfg``); ``latch``: the
+        operator latch it carries (both from the state file of the last run, :mod:`latch`)."""
         self.dyn = dyn
         self.names = dyn.names
         self.unit = unit.select(self.names)
@@ -197,10 +210,29 @@ class ServoCore:
         self.gains = Gains.critical(cfg.kp)
         self.strategy: Strategy = cfg.strategy
         n = len(self.names)
-        self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity)
+        self.fifo: JitterFifo[Sample] = JitterFifo(cfg.fifo_depth, cfg.fifo_capacity,
+                                                  resync_ns=int(cfg.ref_timeout_s * 1e9))
         self.observer = MomentumObserver(n, cfg.observer_gain, max_gap_s=4.5 / cfg.rate_hz)
         self.detector = ContactDetector(cfg.contact_threshold, cfg.contact_release, cfg.contact_ticks)
-        self.mode = modes.ModeState(auto_start=cfg.auto_start)
+        self.mode = start or modes.ModeState(auto_start=cfg.auto_start)
+        self.latch: latchmod.Latch = latch
+        """The operator's latch (estop / stop / none): what the state file must hold."""
+        self._estop_seq = 0
+        """E-stops received (any thread); the tick has applied those up to ``_estop_applied``."""
+        self._estop_applied = 0
+        self._estop_q: np.ndarray | None = None
+        """The posture an e-stop latched on arrival (held from then on)."""
+        self._state_was_fresh = True
+        self._ref_source: str | None = None
+        self._ref_gone = False
+        """The references' publisher left the bus (its liveliness token is gone): stale at once."""
+        self._slew_prev: tuple[np.ndarray, int] | None = None
+        """The reference tracked at the previous tick and when (the slew limit's origin)."""
+        self._pos_hold: np.ndarray | None = None
+        """The target of the current position hold outside estop (no trustworthy state)."""
+        self._last_cmd: np.ndarray | None = None
+        """The position last commanded: what a position hold holds (the unit already tracks it, gravity
+        offset included, so the hold starts without a step and the robot does not sag)."""
         self.grid = TickGrid(cfg.robot_period_s, cfg.lead_s, unit_delay_s=cfg.unit_delay_s)
         self.lead_s = cfg.lead_s
         self._state_map = NameMap(self.names, allow_extra=True)
@@ -229,7 +261,9 @@ class ServoCore:
         self.stats = {"ticks": 0, "ref_clamped": 0, "torque_saturated": 0, "nonfinite_holds": 0,
                       "state_rejected": 0, "ref_rejected": 0, "mode_changes": 0, "contacts": 0,
                       "position_holds": 0, "observer_states_dropped": 0, "state_late_holds": 0, "stop_masked": 0,
-                      "ref_acc_bounded": 0}
+                      "ref_acc_bounded": 0, "estop_overrides": 0, "hold_relatched": 0,
+                      "state_resynced": 0, "stale_no_command": 0,
+                      "ref_slew_limited": 0, "command_step_bounded": 0}
 
     # ------------------------------------------------------------ inputs (any thread)
     def on_state(self, names: list[str], q: list[float], qd: list[float], tau: list[float], stamp_ns: int,
@@ -245,8 +279,13 @@ class ServoCore:
                    recv_ns, trace, sample_ns)
         with self._lock:
             if self._state is not None and stamp_ns <= self._state.stamp_ns:
-                self.stats["state_rejected"] += 1
-                raise ValueError("robot state out of order (stamp not newer than the last one)")
+                # one state stamped far in the future (a fuzzer, a robot whose clock jumped) must not
+                # lock out the real stream for good: once the last accepted state is older than the
+                # state timeout (the servo has halted on it), the stream re-synchronises on the new one
+                if recv_ns - self._state.recv_ns <= self.cfg.state_timeout_s * 1e9:
+                    self.stats["state_rejected"] += 1
+                    raise ValueError("robot state out of order (stamp not newer than the last one)")
+                self.stats["state_resynced"] += 1
             self._state = s
             if len(self._backlog) == self._backlog.maxlen:
                 self.stats["observer_states_dropped"] += 1
@@ -267,10 +306,48 @@ class ServoCore:
         if not self.fifo.push(s, source=source, seq=seq, stamp_ns=stamp_ns, arrival_ns=recv_ns):
             self.stats["ref_rejected"] += 1
             raise ValueError(f"reference out of order (seq {seq} from {source})")
+        self._ref_source, self._ref_gone = source, False
+
+    def on_source_gone(self, service: str) -> bool:
+        """A service left the bus (its liveliness token vanished: a crash or SIGKILL is seen within
+        milliseconds). When it published the references, they are stale from the next tick on,
+        without waiting for ``ref_timeout_s``; True when it did."""
+        if service != self._ref_source:
+            return False
+        self._ref_gone = True
+        return True
 
     def on_command(self, action: modes.Command) -> None:
+        if action == "estop":
+            self.latch_estop()
+            return
         with self._lock:
             self._commands.append(action)
+
+    def latch_estop(self) -> np.ndarray | None:
+        """The safety path (any thread, at once, not at the next tick): latch an e-stop and return
+        the posture to hold — the newest measured one (None before a first state). Until the tick
+        applies it, :meth:`estop_pending` makes every command the tick produces that hold."""
+        with self._lock:
+            self._estop_seq += 1
+            self._commands.append("estop")
+            if self._state is not None and (self._estop_q is None or self.mode.mode != "estop"):
+                self._estop_q = self._hold_target(self._state.q)
+            return None if self._estop_q is None else self._estop_q.copy()
+
+    def estop_pending(self) -> bool:
+        """An e-stop arrived that the tick has not applied yet (or applied in a tick still running)."""
+        with self._lock:
+            return self._estop_seq > self._estop_applied
+
+    def estop_hold(self, res: TickResult) -> TickResult:
+        """``res`` replaced by the e-stop's position hold (a tick overtaken by an e-stop)."""
+        with self._lock:
+            q = self._estop_q
+        if q is None:
+            return res
+        self.stats["estop_overrides"] += 1
+        return TickResult(q.copy(), np.zeros_like(q), None, True, res.trace)
 
     # ------------------------------------------------------------ the tick (loop thread)
     def _friction(self, qd: np.ndarray) -> np.ndarray:
@@ -320,6 +397,31 @@ class ServoCore:
 
     def tick(self, now_ns: int) -> TickResult | None:
         """One servo period; None until a first robot state has arrived."""
+        res = self._tick(now_ns)
+        if res is not None and res.position is not None:
+            res = self._bound_step(res)
+            self._last_cmd = res.position
+        return res
+
+    def _bound_step(self, res: TickResult) -> TickResult:
+        """The command moved at most ``command_step_scale`` · q̇_max · dt from the last one: a switch
+        of mode (tracking → floating on a contact: the torque offset τ/k of a light wrist changes by
+        0.3 rad at once), or a saturated torque flipping sign, is ramped over a few ticks."""
+        last = self._last_cmd
+        if last is None or not self.cfg.command_step_scale > 0 or last.shape != res.position.shape:
+            return res
+        out, n = slew_limit(res.position, last, self.cfg.command_step_scale * self.limits.qd_max / self.cfg.rate_hz)
+        if not n:
+            return res
+        self.stats["command_step_bounded"] += 1
+        return replace(res, position=out)
+
+    def _hold_target(self, q: np.ndarray) -> np.ndarray:
+        """What a position hold commands: the last commanded position (no step, no sag), else ``q``."""
+        last = self._last_cmd
+        return (q if last is None or last.shape != q.shape else last).copy()
+
+    def _tick(self, now_ns: int) -> TickResult | None:
         drained = self._drain()
         if drained is None:
             return None
@@ -330,17 +432,24 @@ class ServoCore:
         t, fault = self._dynamics(drained, observe=state_fresh)
         ref = self.fifo.pop()
         last = self.fifo.last_arrival_ns()
-        ref_fresh = self._ref_age.fresh(last, now_ns, self.cfg.ref_timeout_s) and ref is not None
+        ref_fresh = self._ref_age.fresh(last, now_ns, self.cfg.ref_timeout_s) and ref is not None and not self._ref_gone
         inputs = modes.ModeInputs(ref_fresh=ref_fresh, contact=self.detector.contact,
                                   contact_clear=self.detector.clear, state_fresh=state_fresh, fault=fault)
         changed = self._update_mode(inputs, drained.commands, s.q, now_ns)
+        with self._lock:
+            self._estop_applied = drained.estops
+        self._relatch_after_outage(state_fresh, s.q)
         self.tracking_error_max = 0.0
         mode = self.mode.mode
-        if mode == "estop" or t is None or not state_fresh:
+        if not state_fresh:
+            self.stats["stale_no_command"] += 1
+            return TickResult(None, None, None, changed, s.trace)
+        if mode == "estop" or t is None:
             return self._position_hold(s.q, s.trace, changed)
         if (now_ns - s.recv_ns) / 1e9 > self.cfg.state_hold_s:
             return self._late_state_hold(s, changed, now_ns)
         self._states_back(now_ns)
+        self._pos_hold = None
         if mode == "tracking":
             assert ref is not None
             torque = self._tracking(s, t, ref, now_ns)
@@ -360,7 +469,8 @@ class ServoCore:
             backlog = list(self._backlog)
             self._backlog.clear()
             lost, self._backlog_lost = self._backlog_lost, False
-        return None if s is None else Drained(s, commands, backlog, lost)
+            estops = self._estop_seq
+        return None if s is None else Drained(s, commands, backlog, lost, estops)
 
     def _dynamics(self, d: Drained, *, observe: bool) -> tuple[Terms | None, str | None]:
         """Dynamics terms at the newest state, and the observer fed with every state since the last
@@ -383,7 +493,9 @@ class ServoCore:
         or its reason changed."""
         before = self.mode
         for c in commands or [None]:
+            prev = self.mode
             self.mode = modes.step(self.mode, inputs, c, now_ns)
+            self.latch = latchmod.latch_after(self.latch, prev.mode, self.mode.mode, c)
         if self.mode.mode == "floating" and before.mode != "floating":
             self.mode = replace(self.mode, reason=f"contact detected ({self.residual_joint}: {self.residual:.1f} N·m)")
         if self.mode.mode != before.mode:
@@ -391,12 +503,35 @@ class ServoCore:
             self._enter(self.mode.mode, q, now_ns)
         return (self.mode.mode, self.mode.reason) != (before.mode, before.reason)
 
-    def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
-        """Estop, or no trustworthy state: the robot's own position loop holds the latched posture."""
-        if self._hold is None:
+    def _relatch_after_outage(self, state_fresh: bool, q: np.ndarray) -> None:
+        """Robot states back after an outage (a robot or sim restarted, a link back): in estop and
+        halted the hold is re-latched at the posture the robot has now — holding the posture from
+        before the outage would drive a restarted robot (a sim back at its start pose) there on its
+        own. Counted in ``hold_relatched``."""
+        back = state_fresh and not self._state_was_fresh
+        self._state_was_fresh = state_fresh
+        if back and self.mode.mode in ("estop", "halted"):
             self._hold = q.copy()
+            self._last_cmd = self._pos_hold = None
+            with self._lock:
+                if self.mode.mode == "estop":
+                    self._estop_q = q.copy()
+            self.stats["hold_relatched"] += 1
+
+    def _position_hold(self, q: np.ndarray, trace: Any, changed: bool) -> TickResult:
+        """Estop, or no trustworthy state: the robot's own position loop holds the e-stop's latched
+        target, or else the position last commanded when the hold began."""
+        if self.mode.mode == "estop":
+            with self._lock:
+                if self._estop_q is None:
+                    self._estop_q = self._hold_target(q)
+                target = self._estop_q
+        else:
+            if self._pos_hold is None:
+                self._pos_hold = self._hold_target(q)
+            target = self._pos_hold
         self.stats["position_holds"] += 1
-        return TickResult(self._hold.copy(), np.zeros_like(self._hold), None, changed, trace)
+        return TickResult(target.copy(), np.zeros_like(target), None, changed, trace)
 
     def _late_state_hold(self, s: Sample, changed: bool, now_ns: int) -> TickResult:
         """The robot state is late (a stalled robot, sim or link) but not yet stale: command no torque
@@ -406,7 +541,7 @@ class ServoCore:
         if self._late_since_ns is None:
             self._late_since_ns = now_ns
         if self._late_hold is None:
-            self._late_hold = (self._hold if self.mode.mode == "halted" and self._hold is not None else s.q).copy()
+            self._late_hold = self._hold_target(s.q)
             self.stats["state_late_holds"] += 1
         return TickResult(self._late_hold.copy(), np.zeros_like(self._late_hold), None, changed, s.trace)
 
@@ -431,10 +566,23 @@ class ServoCore:
                 self._blend = None
             else:
                 q_r, qd_r, qdd_r = self._blend.apply(now_ns, q_r, qd_r, qdd_r)
+        q_r = self._slew(q_r, now_ns)
         alpha = resolved_acceleration(self.gains, q_r, qd_r, qdd_r, s.q, s.qd)
         tau = computed_torque(t.H, t.c, t.g, alpha) + self._friction_ff(q_r, qd_r, s.q, s.qd)
         self.tracking_error_max = float(np.max(np.abs(ref.q - s.q)))
         return ModeTorque(tau, alpha, ref.trace)
+
+    def _slew(self, q_r: np.ndarray, now_ns: int) -> np.ndarray:
+        """The reference moved at most the velocity limit times the time since the last tick."""
+        prev = self._slew_prev
+        if prev is None:
+            out = q_r
+        else:
+            dt = max((now_ns - prev[1]) / 1e9, 1.0 / self.cfg.rate_hz)
+            out, n = slew_limit(q_r, prev[0], self.limits.qd_max * dt)
+            self.stats["ref_slew_limited"] += int(n > 0)
+        self._slew_prev = (out, now_ns)
+        return out
 
     def _floating(self, s: Sample, t: Terms) -> ModeTorque:
         """Gravity compensation only (Section VII), plus optional mass-scaled damping −d Ĥ q̇ so a
@@ -474,6 +622,7 @@ class ServoCore:
         return TickResult(pos, vel, tau, changed, m.trace)
 
     def _enter(self, mode: str, q: np.ndarray, now_ns: int) -> None:
+        self._slew_prev = None
         if mode == "tracking":
             self._blend = Blend(q.copy(), now_ns, self.cfg.blend_s)
             self._hold = None
