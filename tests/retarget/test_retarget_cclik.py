@@ -11,6 +11,7 @@ from kagami.retarget.collision import all_distances
 from kagami.retarget.native import make_solver
 from kagami.retarget.retargeter import Retargeter
 from kagami.robot import build_model, load_profile
+from support.motions import swinging_crossing_targets
 
 DT = 0.005
 
@@ -269,6 +270,29 @@ def test_guard_alone_prevents_penetration_and_counts(talos, backend):
             worst = min(worst, all_distances(talos, r.q).min())
     assert s.counters.collision_guard_acts > 0
     assert worst >= margin - 1e-6
+
+
+def test_guard_driven_hard_neither_penetrates_nor_exceeds_the_velocity_limits(talos, backend):
+    """Issue 17: the guard's slide added to an already velocity-limited step and made joints faster
+    than their limit (this motion: 16 steps, 1.11x, before the fix). The guard now moves inside each
+    joint's velocity box: every step within every IK joint's limit, every guard step beyond the margin."""
+    from dataclasses import replace
+    s = make_solver(talos, backend, gains=replace(talos.profile.gains, rho=1e-12))  # the guard alone
+    margin = talos.profile.collision.safety_margin
+    ik = talos.indices(talos.profile.ik_joints)
+    vmax = np.array([talos.profile.velocity_limits[j] for j in talos.profile.ik_joints])
+    acts = at_limit = 0
+    for k in range(600):
+        r = s.step(swinging_crossing_targets(s, k, DT), DT)
+        ratio = np.abs(r.qd[ik]) / vmax
+        assert ratio.max() <= 1.0 + 1e-9, (k, talos.profile.ik_joints[int(np.argmax(ratio))], ratio.max())
+        if r.guard_acted:
+            acts += 1
+            at_limit += bool(ratio.max() >= 1.0 - 1e-9)
+            if acts % 3 == 1:
+                assert all_distances(talos, r.q).min() >= margin - 1e-6
+    assert acts > 100  # the guard really was driven hard ...
+    assert at_limit > 10  # ... on steps where a joint was at its velocity limit
 
 
 def test_romeo_head_follows_pan_tilt(backend):

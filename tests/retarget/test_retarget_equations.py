@@ -231,3 +231,48 @@ def test_stacked_maps_equal_the_per_descriptor_maps(talos):
         for k, r in enumerate(rows):
             ep, ev = maps[r].target(p[k], v[k], ap[k], av[k])
             assert np.allclose(sp[k], ep) and np.allclose(sv[k], ev)
+
+
+# ---------------------------------------------------------------- Eq. 6 with saturation in the null space
+
+def test_saturation_leaves_a_solution_inside_the_box_alone():
+    from kagami.retarget.saturation import damped_solve, saturate_in_null_space
+    rng = np.random.default_rng(3)
+    J, b, w = rng.normal(size=(6, 9)), rng.normal(size=6), rng.uniform(1, 3, 9)
+    qd = damped_solve(J, b, w, 0.05)
+    out, n_sat = saturate_in_null_space(J, b, w, 0.05, qd, qd - 1, qd + 1, np.ones(9))
+    assert n_sat == 0 and np.array_equal(out, qd)
+
+
+def test_saturated_joints_sit_at_their_bound_and_the_free_ones_solve_eq6_for_the_rest():
+    """For random redundant tasks and tight boxes: the result is inside the box; every joint outside
+    the free set is at a bound; the free joints are exactly Eq. 6 (same W, λ) for b - J_s q̇_s."""
+    from kagami.retarget.saturation import damped_solve, saturate_in_null_space
+    rng = np.random.default_rng(4)
+    lam = 0.05
+    for _ in range(50):
+        J, b, w = rng.normal(size=(6, 12)), rng.normal(0, 3, 6), rng.uniform(1, 3, 12)
+        vmax = rng.uniform(0.3, 1.0, 12)
+        lo, hi = -vmax, vmax * rng.uniform(0.0, 1.0, 12)  # some boxes closed on one side (a limit band)
+        qd, n_sat = saturate_in_null_space(J, b, w, lam, damped_solve(J, b, w, lam), lo, hi, vmax)
+        assert np.all(qd >= lo - 1e-15) and np.all(qd <= hi + 1e-15)
+        sat = np.isclose(qd, lo, rtol=0, atol=1e-15) | np.isclose(qd, hi, rtol=0, atol=1e-15)
+        assert n_sat >= 1 and np.count_nonzero(sat) >= n_sat
+        free = ~sat
+        if free.any():
+            rest = damped_solve(J[:, free], b - J[:, sat] @ qd[sat], w[free], lam)
+            assert np.allclose(qd[free], rest, rtol=0, atol=1e-12)
+
+
+def test_saturation_in_the_null_space_meets_the_task_where_uniform_scaling_cannot():
+    """J = [1 1], b = 3, |q̇_0| <= 1, |q̇_1| <= 5: Eq. 6 gives (1.5, 1.5); scaling it uniformly to the
+    limits gives (1, 1), J q̇ = 2; saturating q̇_0 and re-solving gives (1, 2), the task met."""
+    from kagami.retarget.saturation import damped_solve, saturate_in_null_space
+    J, b, w, lam = np.array([[1.0, 1.0]]), np.array([3.0]), np.ones(2), 1e-6
+    vmax = np.array([1.0, 5.0])
+    qd0 = damped_solve(J, b, w, lam)
+    assert qd0 == pytest.approx([1.5, 1.5], abs=1e-9)
+    qd, n_sat = saturate_in_null_space(J, b, w, lam, qd0, -vmax, vmax, vmax)
+    assert n_sat == 1 and qd == pytest.approx([1.0, 2.0], abs=1e-9)
+    uniform = qd0 / np.max(np.abs(qd0) / vmax)
+    assert (J @ uniform)[0] == pytest.approx(2.0) and (J @ qd)[0] == pytest.approx(3.0, abs=1e-9)

@@ -22,6 +22,7 @@ from kagami.retarget.cclik import CCLIK, Target
 from kagami.retarget.collision import all_distances
 from kagami.retarget.native import NATIVE_ERROR, NativeCCLIK, make_solver, native_setup
 from kagami.robot import build_model, load_profile
+from support.motions import swinging_crossing_targets
 
 DT = 0.005
 GJK_TOL = 2e-6
@@ -167,14 +168,30 @@ def test_same_steps_when_the_guard_slides_and_shrinks(talos):
     assert run.guard > 20
 
 
-def test_same_steps_at_the_joint_limits(talos):
-    """A target out of reach drives the elbow into its limit band: clamps on most steps."""
-    run = Lockstep(CCLIK(talos), NativeCCLIK(talos))
-    far = {"left_wrist": Target(run.a.positions()["left_elbow"] + [1.5, 0.0, 0.0], np.zeros(3))}
-    for _ in range(300):
-        run.step(targets=far)
+def test_same_steps_when_the_guard_is_driven_hard_at_the_velocity_limits(talos):
+    """Arms swinging through each other with the collision weights off: the guard slides inside
+    the velocity box on many steps, equally in both."""
+    gains = replace(talos.profile.gains, rho=1e-12)
+    run = Lockstep(CCLIK(talos, gains), NativeCCLIK(talos, gains))
+    for k in range(300):
+        run.step(targets=swinging_crossing_targets(run.a, k, DT))
     run.check(min_compared=250)
-    assert run.clamped > 20 and run.scaled > 0
+    assert run.guard > 50 and run.scaled > 50
+
+
+def test_same_steps_at_the_joint_limits(talos):
+    """A target out of reach drives arm joints into their limit band: their velocity boxes close at
+    the band and the saturation holds them there (the other joints re-solved) on most steps."""
+    run = Lockstep(CCLIK(talos), NativeCCLIK(talos))
+    lo = talos.lower + talos.profile.position_margin
+    hi = talos.upper - talos.profile.position_margin
+    far = {"left_wrist": Target(run.a.positions()["left_elbow"] + [1.5, 0.0, 0.0], np.zeros(3))}
+    at_band = 0
+    for _ in range(300):
+        r = run.step(targets=far)
+        at_band += bool(np.any((r.q <= lo + 1e-9) | (r.q >= hi - 1e-9)))
+    run.check(min_compared=250)
+    assert at_band > 20 and run.scaled > 20
 
 
 def test_same_steps_with_orientation_tasks_and_task_weights(talos):

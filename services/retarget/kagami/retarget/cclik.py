@@ -43,6 +43,7 @@ from kagami.robot.model import RobotModel
 from . import jacobian as jac
 from . import weights as wt
 from .collision import EMPTY, NearPairs, PairDistance, SelfCollision
+from .saturation import saturate_in_null_space
 
 # x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0): numpy's
 # LAPACK gufunc directly (``np.linalg.solve`` wraps it in ~4 µs of checks and an ``errstate`` per call, a
@@ -208,8 +209,14 @@ class CCLIK:
         return (tgt.position if nudge is None else tgt.position + nudge), tgt.velocity
 
     def _task_velocity(self, tasks: list[jac.TaskRows], targets: Mapping[str, Target],
-                       nudges: Mapping[str, np.ndarray], selected: str | None) -> tuple[np.ndarray, dict[str, float]]:
-        """Right-hand side v_d + K_p e of Eq. 5 stacked like J (Eqs. 1-4), and |e| per position task."""
+                       nudges: Mapping[str, np.ndarray], selected: str | None,
+                       dt: float) -> tuple[np.ndarray, dict[str, float]]:
+        """Right-hand side v_d + K_p e of Eq. 5 stacked like J (Eqs. 1-4), and |p_d - p| per position task.
+
+        The step's output is the posture at the frame's target time, so the posture it starts from is
+        the one of the previous target time: Eq. 5 is evaluated there, e = p_d - v_d Δt - p (the target
+        moved by v_d Δt since), and the feed-forward v_d carries the posture onto p_d instead of one
+        step past it (with e = p_d - p, K_p e and v_d Δt would both cover the same motion)."""
         g, data = self.gains, self.data
         b = np.empty(sum(t.size for t in tasks))
         errors: dict[str, float] = {}
@@ -223,7 +230,7 @@ class CCLIK:
                 p_d, v_d = self._desired(t.name, targets, nudges, selected)
                 e = p_d - data.oMf[t.frame_id].translation
                 errors[t.name] = math.sqrt(e @ e)
-                b[row:row + 3] = g.kp * e if v_d is None else v_d + g.kp * e
+                b[row:row + 3] = g.kp * e if v_d is None else v_d + g.kp * (e - dt * v_d)
                 row += 3
         return b, errors
 
@@ -270,7 +277,7 @@ class CCLIK:
 
         # Eqs. 1-5: stacked Jacobian, desired velocity, error.
         J = jac.task_jacobian(model, data, tasks, self.ik)
-        b, errors = self._task_velocity(tasks, targets, nudges, selected)
+        b, errors = self._task_velocity(tasks, targets, nudges, selected, dt)
         row_w = self._row_weights(tasks)
         if row_w is not None:  # task weights (profile): scale rows of J and of the right-hand side
             J = J * row_w[:, None]
@@ -301,11 +308,16 @@ class CCLIK:
         if held:
             self.counters.nonfinite_holds += 1
             qd_ik = np.zeros(len(self.ik))
-        over = float(np.maximum.reduce(np.abs(qd_ik) / self.vmax_ik)) if len(qd_ik) else 0.0
-        velocity_scaled = bool(over > 1.0)
-        if velocity_scaled:
-            qd_ik = qd_ik / over
-            self.counters.velocity_scaled += 1
+        # limits band: position_margin inside the limits, or out to q where q already is outside (never pushed)
+        band = (np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q))
+        # each IK joint's velocity box: its velocity limit and what keeps it in the band over dt
+        lo_v = np.maximum(-self.vmax_ik, (band[0][self.ik] - q_ik) / dt)
+        hi_v = np.minimum(self.vmax_ik, (band[1][self.ik] - q_ik) / dt)
+        velocity_scaled = False
+        if len(b) and not held:  # saturation in the null space (saturation.py, Flacco et al.)
+            qd_ik, n_sat = saturate_in_null_space(J, b, w, g.damping, qd_ik, lo_v, hi_v, self.vmax_ik, _solve)
+            velocity_scaled = n_sat > 0
+            self.counters.velocity_scaled += velocity_scaled
 
         q_new = self.q.copy()
         q_new[self.ik] += qd_ik * dt
@@ -313,15 +325,18 @@ class CCLIK:
             for name, value in head.items():
                 q_new[self.robot.idx_q(name)] = value
         unclamped = q_new.copy()
-        # limits band: position_margin inside the limits, or out to q where q already is outside (never pushed)
-        band = (np.minimum(self.lo_clamp, self.q), np.maximum(self.hi_clamp, self.q))
         q_new = np.minimum(np.maximum(q_new, band[0]), band[1])
         clamped = int(np.count_nonzero(q_new != unclamped))
         self.counters.limit_clamps += clamped
 
         guard_acted = False
         if self.profile.collision.enabled and self.collision.n_pairs:
-            q_new, guard_acted = self._guard(q_new, near, dd, band)
+            # the guard's box: the band, and for the IK joints their velocity limit over dt (a slide
+            # never makes a joint faster than its limit; the slide's "at a limit" includes this bound)
+            guard_lo, guard_hi = band[0].copy(), band[1].copy()
+            guard_lo[self.ik] = np.maximum(guard_lo[self.ik], q_ik - self.vmax_ik * dt)
+            guard_hi[self.ik] = np.minimum(guard_hi[self.ik], q_ik + self.vmax_ik * dt)
+            q_new, guard_acted = self._guard(q_new, near, dd, (guard_lo, guard_hi))
             if guard_acted:
                 self.counters.collision_guard_acts += 1
 

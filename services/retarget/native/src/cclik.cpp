@@ -36,6 +36,58 @@ double collision_potential_derivative(double d, double rho, double alpha, double
   d = std::max(d, min_distance);
   return -rho * std::exp(-alpha * d) * std::pow(d, -beta) * (beta / d + alpha);
 }
+
+// saturation.damped_solve (Eq. 6): W^-1 J^T (J W^-1 J^T + damping^2 I)^-1 b
+Vec damped_solve(const Mat& J, const Vec& b, const Vec& w, double damping) {
+  const Mat winv_jt = (J.array().rowwise() / w.transpose().array()).matrix().transpose();
+  Mat A = J * winv_jt;
+  A.diagonal().array() += damping * damping;
+  return winv_jt * Eigen::LLT<Mat>(A).solve(b);
+}
+
+// saturation.worst_excess
+int worst_excess(const Vec& qd, const Vec& lo, const Vec& hi, const Vec& scale, const std::vector<bool>& free) {
+  int worst = -1;
+  double most = 0.0;
+  for (Eigen::Index j = 0; j < qd.size(); ++j) {
+    if (!free[j]) continue;
+    const double e = std::max(qd[j] - hi[j], lo[j] - qd[j]) / scale[j];
+    if (e > most) {
+      most = e;
+      worst = static_cast<int>(j);
+    }
+  }
+  return worst;
+}
+
+// saturation.saturate_in_null_space (Flacco et al.): fix the worst joint at its bound, re-solve the rest
+int saturate_in_null_space(const Mat& J, const Vec& b, const Vec& w, double damping, Vec& qd, const Vec& lo,
+                           const Vec& hi, const Vec& scale) {
+  const Eigen::Index n = qd.size();
+  std::vector<bool> free(n, true);
+  Vec rhs = b;
+  int n_sat = 0;
+  while (true) {
+    const int j = worst_excess(qd, lo, hi, scale, free);
+    if (j < 0) return n_sat;
+    qd[j] = std::min(std::max(qd[j], lo[j]), hi[j]);
+    free[j] = false;
+    ++n_sat;
+    rhs -= J.col(j) * qd[j];
+    std::vector<Eigen::Index> cols;
+    for (Eigen::Index c = 0; c < n; ++c)
+      if (free[c]) cols.push_back(c);
+    if (cols.empty()) return n_sat;
+    Mat Jf(J.rows(), static_cast<Eigen::Index>(cols.size()));
+    Vec wf(static_cast<Eigen::Index>(cols.size()));
+    for (std::size_t i = 0; i < cols.size(); ++i) {
+      Jf.col(static_cast<Eigen::Index>(i)) = J.col(cols[i]);
+      wf[static_cast<Eigen::Index>(i)] = w[cols[i]];
+    }
+    const Vec qf = damped_solve(Jf, rhs, wf, damping);
+    for (std::size_t i = 0; i < cols.size(); ++i) qd[cols[i]] = qf[static_cast<Eigen::Index>(i)];
+  }
+}
 }  // namespace
 
 void Near::clear() {
@@ -167,7 +219,7 @@ void Step::task_rows(const Request& r, Mat& J, Vec& b, Vec& errors) {
       errors[k] = e.norm();
       for (int i = 0; i < 3; ++i) {
         for (int c = 0; c < n_; ++c) J(row + i, c) = w * frame_jacobian_(i, s_.ik[c]);
-        b[row + i] = w * (r.has_v[k] ? r.v_d(k, i) + s_.kp * e[i] : s_.kp * e[i]);
+        b[row + i] = w * (r.has_v[k] ? r.v_d(k, i) + s_.kp * (e[i] - r.dt * r.v_d(k, i)) : s_.kp * e[i]);
       }
       row += 3;
     }
@@ -383,21 +435,35 @@ Outcome Step::step(const Request& r) {
   out.held = !std::isfinite(qd_ik.sum());
   for (double v : r.head_value) out.held = out.held || !std::isfinite(v);
   if (out.held) qd_ik.setZero();
-  double over = 0.0;
-  for (int c = 0; c < n_; ++c) over = std::max(over, std::abs(qd_ik[c]) / s_.vmax_ik[c]);
-  out.velocity_scaled = over > 1.0;
-  if (out.velocity_scaled) qd_ik /= over;
+  const Vec band_lo = s_.lo_clamp.cwiseMin(q_), band_hi = s_.hi_clamp.cwiseMax(q_);
+  Vec lo_v(n_), hi_v(n_);  // each IK joint's velocity box: its limit and what keeps it in the band
+  for (int c = 0; c < n_; ++c) {
+    const int j = s_.ik[c];
+    lo_v[c] = std::max(-s_.vmax_ik[c], (band_lo[j] - q_[j]) / r.dt);
+    hi_v[c] = std::min(s_.vmax_ik[c], (band_hi[j] - q_[j]) / r.dt);
+  }
+  out.velocity_scaled = false;
+  if (b.size() && !out.held)
+    out.velocity_scaled = saturate_in_null_space(J, b, w, s_.damping, qd_ik, lo_v, hi_v, s_.vmax_ik) > 0;
 
   Vec q_new = q_;
   for (int c = 0; c < n_; ++c) q_new[s_.ik[c]] += qd_ik[c] * r.dt;
   if (!out.held)
     for (std::size_t h = 0; h < r.head_index.size(); ++h) q_new[r.head_index[h]] = r.head_value[h];
-  const Vec band_lo = s_.lo_clamp.cwiseMin(q_), band_hi = s_.hi_clamp.cwiseMax(q_);
   const Vec unclamped = q_new;
   q_new = q_new.cwiseMax(band_lo).cwiseMin(band_hi);
   out.clamped = static_cast<int>((q_new.array() != unclamped.array()).count());
 
-  if (s_.collision_enabled && n_pairs()) q_new = guard(q_new, out.near, dd, band_lo, band_hi, out.guard_acted);
+  if (s_.collision_enabled && n_pairs()) {
+    // the guard's box: the band, and for the IK joints their velocity limit over dt
+    Vec guard_lo = band_lo, guard_hi = band_hi;
+    for (int c = 0; c < n_; ++c) {
+      const int j = s_.ik[c];
+      guard_lo[j] = std::max(guard_lo[j], q_[j] - s_.vmax_ik[c] * r.dt);
+      guard_hi[j] = std::min(guard_hi[j], q_[j] + s_.vmax_ik[c] * r.dt);
+    }
+    q_new = guard(q_new, out.near, dd, guard_lo, guard_hi, out.guard_acted);
+  }
 
   out.qd = (q_new - q_) / r.dt;
   out.qdd = (out.qd - qd_) / r.dt;
