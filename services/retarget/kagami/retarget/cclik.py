@@ -14,12 +14,18 @@ premultiplying W).
 
 Safety beyond the paper, in this order, each counted when it acts:
 1. NaN/Inf guard: a non-finite q̇ (or head value) holds the last good posture.
-2. Velocity limit: q̇ is scaled uniformly so no joint exceeds its limit (direction preserved).
-3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits.
+2. Velocity and joint limits: each IK joint has a velocity box, its velocity limit intersected with
+   what keeps it ``position_margin`` inside its limits over the step; a q̇ outside it is saturated in
+   the null space (:mod:`saturation`, Flacco et al.: the worst joint is fixed at its bound and Eq. 6
+   re-solved for the others) instead of being scaled down uniformly (every joint slowed).
+3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits (a backstop:
+   the box already keeps it there, but for rounding).
 4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
    end below the safety margin (or closer than it already is, when it starts inside it), the part of
    the step approaching that pair is removed along its distance gradient (the arm slides along the
-   constraint instead of stopping), then the step is shrunk, down to zero (hold) if needed.
+   constraint instead of stopping), then the step is shrunk, down to zero (hold) if needed. The slide
+   moves inside the IK joints' velocity boxes (a joint at its velocity bound counts as at a limit), so
+   the guard never makes a joint faster than its limit (issue 17: it did, by up to 1.56x).
    A pair is skipped only when its distance lower bound (the last exact distance minus
    Σ|Δq_i|·R_i(g) over the joints moving one of its geometries, see :mod:`collision`) proves it
    stays beyond the activation distance; the exact distances computed here at the new posture are
@@ -216,8 +222,11 @@ class CCLIK:
         The step's output is the posture at the frame's target time, so the posture it starts from is
         the one of the previous target time: Eq. 5 is evaluated there, e = p_d - v_d Δt - p (the target
         moved by v_d Δt since), and the feed-forward v_d carries the posture onto p_d instead of one
-        step past it (with e = p_d - p, K_p e and v_d Δt would both cover the same motion)."""
+        step past it (with e = p_d - p, K_p e and v_d Δt would both cover the same motion). K_p is
+        capped at 1/Δt: a step never corrects more than the whole error (K_p Δt > 1 overshoots, and
+        diverges past 2, when frames come late and Δt grows)."""
         g, data = self.gains, self.data
+        kp = min(g.kp, 1.0 / dt)
         b = np.empty(sum(t.size for t in tasks))
         errors: dict[str, float] = {}
         row = 0
@@ -230,7 +239,7 @@ class CCLIK:
                 p_d, v_d = self._desired(t.name, targets, nudges, selected)
                 e = p_d - data.oMf[t.frame_id].translation
                 errors[t.name] = math.sqrt(e @ e)
-                b[row:row + 3] = g.kp * e if v_d is None else v_d + g.kp * (e - dt * v_d)
+                b[row:row + 3] = kp * e if v_d is None else v_d + kp * (e - dt * v_d)
                 row += 3
         return b, errors
 

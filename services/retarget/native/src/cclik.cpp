@@ -199,6 +199,7 @@ void Step::task_rows(const Request& r, Mat& J, Vec& b, Vec& errors) {
   J.resize(rows, n_);
   b.resize(rows);
   errors = Vec::Constant(static_cast<Eigen::Index>(r.tasks.size()), std::numeric_limits<double>::quiet_NaN());
+  const double kp = std::min(s_.kp, 1.0 / r.dt);  // capped at 1/dt (CCLIK._task_velocity)
   int row = 0;
   for (std::size_t k = 0; k < r.tasks.size(); ++k) {
     const int t = r.tasks[k], f = s_.task_frame[t];
@@ -219,7 +220,7 @@ void Step::task_rows(const Request& r, Mat& J, Vec& b, Vec& errors) {
       errors[k] = e.norm();
       for (int i = 0; i < 3; ++i) {
         for (int c = 0; c < n_; ++c) J(row + i, c) = w * frame_jacobian_(i, s_.ik[c]);
-        b[row + i] = w * (r.has_v[k] ? r.v_d(k, i) + s_.kp * (e[i] - r.dt * r.v_d(k, i)) : s_.kp * e[i]);
+        b[row + i] = w * (r.has_v[k] ? r.v_d(k, i) + kp * (e[i] - r.dt * r.v_d(k, i)) : kp * e[i]);
       }
       row += 3;
     }
