@@ -148,9 +148,9 @@ def test_same_steps_as_the_reference_from_random_postures(robot_name):
             kw.update(nudges={sel: rng.normal(0, 0.05, 3)}, selected=sel)
         if robot.profile.head_joints.joints and trial % 2 == 0:
             kw["head"] = {j: float(q0[robot.idx_q(j)] + 0.01) for j in robot.profile.head_joints.joints}
-        for _ in range(4):
+        for _ in range(8):  # (the first step after a reset scans cold in both: where coal's witness differs)
             run.step(**kw)
-    run.check(min_compared=40)
+    run.check(min_compared=80)
     assert run.scaled > 0  # the draws did reach the velocity limit
 
 
