@@ -55,4 +55,6 @@ _EXAMPLES = {
     m.ServiceHealth: lambda: m.ServiceHealth(
         header=_H, service="sync", state="ok", uptime_s=12.5, rates_in={"human/keypoints": 14.1},
         rates_out={"sync/frame": 200.0}, counters={"decode_errors": 0}),
+    m.AuditEntry: lambda: m.AuditEntry(header=_H, operator="alice", client="browser 3 (10.0.0.7)",
+                                       command="servo estop", outcome="done", answer="E-STOP sent to the servo"),
 }

@@ -29,9 +29,52 @@ Delivery = Literal["stream", "command"]
   the streams."""
 
 
+Who = tuple[str, ...]
+"""Principals (see :data:`PRINCIPALS`) allowed to publish or read a key: the machine-readable
+twin of a topic's prose, from which the Zenoh access control is generated."""
+
+
+@dataclass(frozen=True)
+class Principal:
+    """One identity on the network: a Zenoh username and TLS certificate common name.
+
+    ``ids`` are the service ids it announces besides its name (its ``health/<id>`` key and
+    ``@alive/<id>`` liveliness token); ``reads_all``: it may subscribe to every key (the recorder,
+    the operator's terminal tools)."""
+
+    name: str
+    doc: str
+    ids: tuple[str, ...] = ()
+    reads_all: bool = False
+
+    @property
+    def service_ids(self) -> tuple[str, ...]:
+        return (self.name, *self.ids)
+
+
+PRINCIPALS: tuple[Principal, ...] = (
+    Principal("perception", "the perception service"),
+    Principal("speech", "the speech service"),
+    Principal("sync", "the sync service"),
+    Principal("retarget", "the retarget service"),
+    Principal("servo", "the servo service and `kagami servo` tools"),
+    Principal("sim", "the simulator service"),
+    Principal("console", "the operator console"),
+    Principal("operator", "the operator's terminal tools: `kagami say`, `status`, `echo`, `sim push`",
+              reads_all=True),
+    Principal("recorder", "`kagami record` and `kagami replay`", ids=("replay",), reads_all=True),
+    Principal("camera", "a depth camera: `kagami depth sim`", ids=("depth-sim",)),
+    Principal("router", "the Zenoh router's own health check (joins as a client; liveliness only)"),
+)
+"""Every identity of the access-control list (the stack's services first, then the tools)."""
+
+
 @dataclass(frozen=True)
 class Topic:
-    """One key expression suffix (after ``kagami/<robot>/``) and its contract."""
+    """One key expression suffix (after ``kagami/<robot>/``) and its contract.
+
+    ``pub`` and ``sub`` name the :data:`PRINCIPALS` that may publish and read it (``publishers``
+    and ``subscribers`` say the same in prose, for the README)."""
 
     suffix: str
     message: type[m.Message]
@@ -40,53 +83,72 @@ class Topic:
     rate: str
     doc: str
     delivery: Delivery = "stream"
+    pub: Who = ()
+    sub: Who = ()
+
+    @property
+    def readers(self) -> Who:
+        """Who may subscribe: :attr:`sub` and every principal that reads all keys."""
+        return (*self.sub, *(p.name for p in PRINCIPALS if p.reads_all and p.name not in self.sub))
 
 
 TOPICS: tuple[Topic, ...] = (
     Topic("sensor/depth", m.DepthImage, "a depth camera (simulated ToF, recording, live camera), any tool",
           "perception (body detector), console", "~30 Hz",
-          "Depth frames with camera intrinsics, binary encoding (Sec. III)."),
+          "Depth frames with camera intrinsics, binary encoding (Sec. III).",
+          pub=("camera", "recorder"), sub=("perception", "console")),
     Topic("sensor/depth/truth", m.BodyKeypoints, "the simulated depth camera (`kagami depth sim`)",
           "detector scoring, tests", "with each simulated frame",
-          "Ground-truth keypoints of each simulated depth frame, in its camera frame (same header seq)."),
+          "Ground-truth keypoints of each simulated depth frame, in its camera frame (same header seq).",
+          pub=("camera",)),
     Topic("perception/depth/keypoints", m.BodyKeypoints, "perception (body detector)", "console (depth view), scoring",
           "with each detected depth frame",
           "The detector's keypoints of one depth frame in its camera frame (optical: x right, y down, z forward; "
-          "NaN-free, confidence 0 where not found); header.origin is the frame's header."),
-    Topic("human/keypoints", m.BodyKeypoints, "perception, any external tool", "sync, console", "~14 Hz",
-          "Human body keypoints (paper Sec. III)."),
-    Topic("human/head", m.HeadPose, "perception", "sync, console", "~20 Hz",
-          "Operator head pan/tilt from the face tracker (Sec. VI)."),
-    Topic("speech/utterance", m.Utterance, "console, `kagami say`, any tool", "speech", "on demand",
-          "Operator text to parse.", delivery="command"),
+          "NaN-free, confidence 0 where not found); header.origin is the frame's header.",
+          pub=("perception",), sub=("console",)),
+    Topic("human/keypoints", m.BodyKeypoints, "perception, `kagami replay`", "sync, console", "~14 Hz",
+          "Human body keypoints (paper Sec. III).", pub=("perception", "recorder"), sub=("sync", "console")),
+    Topic("human/head", m.HeadPose, "perception, `kagami replay`", "sync, console", "~20 Hz",
+          "Operator head pan/tilt from the face tracker (Sec. VI).", pub=("perception", "recorder"),
+          sub=("sync", "console")),
+    Topic("speech/utterance", m.Utterance, "console, `kagami say`, `kagami replay`", "speech", "on demand",
+          "Operator text to parse.", delivery="command", pub=("console", "operator", "recorder"), sub=("speech",)),
     Topic("speech/command", m.SpeechCommand, "speech", "sync (nudges), console (parse shown)", "per utterance",
-          "Parse result of one utterance, or its rejection (Sec. V).", delivery="command"),
-    Topic("servo/command", m.ServoCommand, "speech, console", "servo, sync (stop/estop/reset clear nudges)",
-          "on demand", "stop / resume / estop / reset requests.", delivery="command"),
-    Topic("hands/command", m.HandCommand, "speech, console", "servo", "on demand",
-          "Hand open/close requests (bypass retargeting, Sec. V).", delivery="command"),
-    Topic("sync/frame", m.TaskFrame, "sync", "retarget", "200 Hz",
-          "Synchronized task-space targets (Sec. II-A)."),
+          "Parse result of one utterance, or its rejection (Sec. V).", delivery="command",
+          pub=("speech",), sub=("sync", "console")),
+    Topic("servo/command", m.ServoCommand, "speech, console, operator tools", "servo, sync (stop/estop/reset clear nudges)",
+          "on demand", "stop / resume / estop / reset requests.", delivery="command",
+          pub=("speech", "console", "operator"), sub=("servo", "sync")),
+    Topic("hands/command", m.HandCommand, "speech, console, operator tools", "servo", "on demand",
+          "Hand open/close requests (bypass retargeting, Sec. V).", delivery="command",
+          pub=("speech", "console", "operator"), sub=("servo",)),
+    Topic("sync/frame", m.TaskFrame, "sync", "retarget, console", "200 Hz",
+          "Synchronized task-space targets (Sec. II-A).", pub=("sync",), sub=("retarget", "console")),
     Topic("retarget/reference", m.JointReference, "retarget", "servo, console", "200 Hz (one per frame)",
-          "Joint references from CCLIK (Secs. IV-VI)."),
+          "Joint references from CCLIK (Secs. IV-VI).", pub=("retarget",), sub=("servo", "console")),
     Topic("retarget/status", m.RetargetStatus, "retarget", "console", "5 Hz",
-          "Nearest self-collision pair and active weights."),
+          "Nearest self-collision pair and active weights.", pub=("retarget",), sub=("console",)),
     Topic("servo/status", m.ServoStatus, "servo", "console, tests", "10 Hz and on every mode change",
-          "Servo mode, contact flag, observer residual, loop timing (Sec. VII)."),
+          "Servo mode, contact flag, observer residual, loop timing (Sec. VII).", pub=("servo",), sub=("console",)),
     Topic("robot/command", m.JointCommand, "servo", "sim or a real robot", "200 Hz",
-          "Position commands for position-controlled joints (Sec. VIII)."),
+          "Position commands for position-controlled joints (Sec. VIII).", pub=("servo",), sub=("sim",)),
     Topic("robot/hands", m.HandCommand, "servo", "sim or a real robot", "on demand",
-          "Gripper commands passed through by the servo.", delivery="command"),
+          "Gripper commands passed through by the servo.", delivery="command", pub=("servo",), sub=("sim",)),
     Topic("robot/state", m.JointState, "sim or a real robot", "servo, console", "200 Hz",
-          "Measured joint state."),
+          "Measured joint state.", pub=("sim",), sub=("servo", "console")),
     Topic("sim/contacts", m.ContactReport, "sim", "console, tests", "20 Hz",
-          "Ground-truth contacts and object poses."),
-    Topic("sim/wrench", m.ExternalWrench, "console, tests", "sim", "on demand",
-          "Push a robot body (simulated person).", delivery="command"),
-    Topic("perception/control", m.SourceControl, "console", "perception", "on demand",
-          "Choose and start/stop the body motion source.", delivery="command"),
+          "Ground-truth contacts and object poses.", pub=("sim",), sub=("console",)),
+    Topic("sim/wrench", m.ExternalWrench, "console, `kagami sim push`, tests", "sim", "on demand",
+          "Push a robot body (simulated person).", delivery="command", pub=("console", "operator"), sub=("sim",)),
+    Topic("perception/control", m.SourceControl, "console, operator tools", "perception", "on demand",
+          "Choose and start/stop the body motion source.", delivery="command",
+          pub=("console", "operator"), sub=("perception",)),
+    Topic("console/audit", m.AuditEntry, "console", "recorder (kept in the .rrd), `kagami echo`", "per operator action",
+          "Audit trail: who did what in the console, when, and the answer (taking control included).",
+          delivery="command", pub=("console",)),
     Topic("health/*", m.ServiceHealth, "every service (`health/<service>`)", "console, `kagami status`", "1 Hz",
-          "Rates, error counters and loop timing of a service."),
+          "Rates, error counters and loop timing of a service (each principal publishes only its own ids).",
+          sub=("console",)),
 )
 
 _BY_SUFFIX = {t.suffix: t for t in TOPICS}
@@ -96,6 +158,14 @@ def _check_segment(value: str, what: str) -> str:
     if not _SEGMENT.match(value):
         raise ValueError(f"invalid {what} {value!r}: use letters, digits, '_' or '-'")
     return value
+
+
+def principal(name: str) -> Principal:
+    """The principal ``name``; KeyError naming the known ones otherwise."""
+    for p in PRINCIPALS:
+        if p.name == name:
+            return p
+    raise KeyError(f"unknown principal {name!r}; known: {', '.join(p.name for p in PRINCIPALS)}")
 
 
 def key(robot: str, suffix: str) -> str:

@@ -541,10 +541,25 @@ class ServiceHealth(Message, frozen=True, forbid_unknown_fields=True):
         _finite("rates_out", list(self.rates_out.values()))
 
 
+class AuditEntry(Message, frozen=True, forbid_unknown_fields=True):
+    """One operator action in the console and the console's answer (the audit trail).
+
+    ``operator`` is the name the browser gave when it took control (``-`` before that), ``client``
+    the browser (viser client id and remote address); ``outcome`` is ``done`` when the command was
+    published, ``refused`` when the browser was not in control (or not logged in), ``error`` when
+    the command itself was invalid; ``control`` entries record control being taken or released."""
+
+    operator: Annotated[str, Meta(max_length=64)]
+    client: Annotated[str, Meta(max_length=128)]
+    command: Annotated[str, Meta(max_length=500)]
+    outcome: Literal["done", "refused", "error", "control"]
+    answer: Annotated[str, Meta(max_length=500)] = ""
+
+
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     DepthImage, BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
     JointReference, JointCommand, JointState, ServoStatus, RetargetStatus, ExternalWrench,
-    ContactReport, SourceControl, ServiceHealth,
+    ContactReport, SourceControl, ServiceHealth, AuditEntry,
 )
 """Every top-level message type, in documentation order."""
 

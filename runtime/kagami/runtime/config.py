@@ -50,6 +50,12 @@ class ZenohConfig:
     multicast: bool = opt(False, "enable multicast scouting (off by default)")
     lease_ms: int = opt(3000, "transport lease: how fast a hung peer is noticed")
     zenoh_config: str = opt("", "a Zenoh JSON5 config file applied before the options above")
+    credentials: str = opt("", "credentials directory made by `kagami certs` (this principal's password; with its "
+                               "ca.pem, mutual TLS): only ca.pem and <dir>/<user>/ are read")
+    user: str = opt("", "Zenoh username = access-control principal (default: the service's name; "
+                        "tools: operator, recorder or camera)")
+    password_file: str = opt("", "file holding the Zenoh password (default with --credentials: <dir>/<user>/password)")
+    password: str = opt("", "Zenoh password (prefer KAGAMI_PASSWORD or a file: a flag shows in the process list)")
 
 
 @dataclass(frozen=True)

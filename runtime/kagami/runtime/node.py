@@ -85,8 +85,9 @@ class Node:
     """Everything one service process needs to talk to the others."""
 
     def __init__(self, service: str, common: CommonConfig, *, log: logging.Logger | None = None,
-                 announce: bool = True) -> None:
+                 announce: bool = True, principal: str | None = None) -> None:
         """``announce=False`` (command-line tools): no liveliness token and no health.
+        ``principal``: the access-control identity it joins as (default: ``service``; ``--user`` wins).
 
         The liveliness token is declared by :meth:`run` (or :meth:`go_live`), after the service's
         set-up succeeded: a token on the bus means the service is up and serving.
@@ -107,7 +108,7 @@ class Node:
         self._declared: list[object] = []
         self._last_error_log: dict[str, float] = {}
         self._health_extra: list[Callable[[], dict[str, int]]] = []
-        self.session = open_session(common.zenoh, service)
+        self.session = open_session(common.zenoh, service, principal)
         self.announce = announce
         self._token: object | None = None
         self._health = Publisher(self, f"health/{self.service_id}", ServiceHealth, express=False)

@@ -6,9 +6,15 @@ tcp/HOST:7447`` (or ``KAGAMI_MODE=client KAGAMI_CONNECT=tcp/HOST:7447``)::
 
     python -m kagami.runtime.router --config deploy/zenoh-router.json5
 
+With ``--credentials DIR`` (made by ``kagami certs DIR``) every client must log in with a user and
+password from ``DIR/router/passwords`` and the router enforces the access control generated from
+the key table (:mod:`kagami.runtime.access`; default deny; ``--access-control false`` turns only
+that off); where every listen endpoint is ``tls/``, links are mutual TLS and a client's certificate
+common name must match its user. Without credentials the router is open and says so at start.
+
 Options (flag, env var ``KAGAMI_ROUTER_<OPTION>``): ``--config`` a Zenoh JSON5 config file,
 ``--listen`` endpoints that replace the file's (without a file: ``tcp/0.0.0.0:7447``, multicast
-scouting off), ``--watch`` log services as their liveliness
+scouting off), ``--credentials``, ``--access-control``, ``--watch`` log services as their liveliness
 tokens appear and vanish, ``--log-level``, ``--log-format``. Logs one line saying where it
 listens; stops cleanly on SIGINT/SIGTERM (exit 0); exits 1 when it cannot listen.
 """
@@ -26,7 +32,9 @@ import zenoh
 from kagami.protocol.keys import ROOT
 
 from . import config as cfgmod
+from .access import access_control
 from .config import opt
+from .credentials import router_entries
 from .log import setup_logging
 from .shutdown import install_signal_handlers
 
@@ -44,6 +52,9 @@ class RouterConfig:
     config: str = opt("", "Zenoh JSON5 config file (mode must be router or absent)")
     listen: tuple[str, ...] = opt((), "endpoints to listen on, comma-separated (replace the file's; "
                                       f"default when neither names any: {DEFAULT_LISTEN[0]})")
+    credentials: str = opt("", "credentials directory made by `kagami certs` (user dictionary, router certificate, "
+                               "CA): clients must authenticate; empty: an open router")
+    access_control: bool = opt(True, "with --credentials: enforce the access control generated from the key table")
     watch: bool = opt(True, "log each service whose liveliness token appears or vanishes")
     log_level: Literal["debug", "info", "warning", "error"] = opt("info", "log level")
     log_format: Literal["text", "json"] = opt("text", "log line format")
@@ -67,7 +78,22 @@ def router_config(cfg: RouterConfig) -> tuple[zenoh.Config, list[str]]:
     zc.insert_json5("listen/endpoints", json.dumps(listen))
     if not cfg.config:
         zc.insert_json5("scouting/multicast/enabled", "false")
+    if cfg.credentials:
+        for path, value in router_entries(cfg.credentials).items():
+            zc.insert_json5(path, json.dumps(value))
+        if cfg.access_control:
+            tls = all(e.startswith("tls/") for e in listen)
+            zc.insert_json5("access_control", json.dumps(access_control(tls=tls)))
     return zc, listen
+
+
+def security_summary(cfg: RouterConfig, listen: list[str]) -> str:
+    """One line saying how protected the router is (logged at start)."""
+    if not cfg.credentials:
+        return "OPEN: no authentication, no access control (any client may publish any key; see `kagami certs`)"
+    tls = "mutual TLS" if all(e.startswith("tls/") for e in listen) else "no TLS (tcp)"
+    acl = "access control from the key table (default deny)" if cfg.access_control else "NO access control"
+    return f"user/password authentication, {acl}, {tls}"
 
 
 def _router_endpoints(value: object) -> list[str]:
@@ -97,6 +123,8 @@ def run(cfg: RouterConfig) -> int:
                 log.info("service up" if up else "service down", extra={"robot": robot, "service_id": service})
 
             watcher = session.liveliness().declare_subscriber(ALIVE_ALL, on_token, history=True)
+        summary = security_summary(cfg, listen)
+        (log.warning if summary.startswith("OPEN") else log.info)(f"router security: {summary}")
         log.info(f"router listening on {', '.join(listen)}",
                  extra={"listen": ",".join(listen), "zid": str(session.info.zid()), "config": cfg.config or "(built-in)"})
         while not stop.wait(0.25):  # a timed wait: a signal taken by one of Zenoh's threads wakes no

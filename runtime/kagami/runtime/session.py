@@ -7,14 +7,23 @@ import json
 import zenoh
 
 from .config import ZenohConfig
+from .credentials import client_entries, resolve
 from .registry import local_endpoint, local_mesh, service_names
 
 
-def zenoh_config(cfg: ZenohConfig, service: str | None = None) -> zenoh.Config:
+def principal_of(cfg: ZenohConfig, service: str | None, principal: str | None = None) -> str:
+    """The Zenoh username of a process: ``--user``, else the tool's principal, else the service name."""
+    return cfg.user or principal or service or "operator"
+
+
+def zenoh_config(cfg: ZenohConfig, service: str | None = None, principal: str | None = None) -> zenoh.Config:
     """The Zenoh config for one process.
 
     Peer mode with no explicit endpoints joins the embedded local stack: it listens on its
     service's loopback port (when it is a stack service) and connects to every other one.
+    With credentials (``--credentials``, ``--password-file`` or ``KAGAMI_PASSWORD``) it authenticates
+    as its principal (user/password; mutual TLS where the credentials have a CA).
+    Raises ValueError when a credentials file is missing.
     """
     zc = zenoh.Config.from_file(cfg.zenoh_config) if cfg.zenoh_config else zenoh.Config()
     zc.insert_json5("mode", json.dumps(cfg.mode))
@@ -30,13 +39,20 @@ def zenoh_config(cfg: ZenohConfig, service: str | None = None) -> zenoh.Config:
         zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
     zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast))
     zc.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
+    creds = resolve(principal_of(cfg, service, principal), password=cfg.password, password_file=cfg.password_file,
+                    directory=cfg.credentials)
+    if creds is not None:
+        for path, value in client_entries(creds).items():
+            zc.insert_json5(path, json.dumps(value))
     return zc
 
 
-def open_session(cfg: ZenohConfig, service: str | None = None) -> zenoh.Session:
-    """Open a session; raises RuntimeError with the endpoint in the message when it cannot."""
+def open_session(cfg: ZenohConfig, service: str | None = None, principal: str | None = None) -> zenoh.Session:
+    """Open a session; raises RuntimeError with the endpoint in the message when it cannot (wrong
+    credentials included: the router refuses the link) and ValueError for missing credential files."""
+    zc = zenoh_config(cfg, service, principal)
     try:
-        return zenoh.open(zenoh_config(cfg, service))
+        return zenoh.open(zc)
     except zenoh.ZError as exc:
         raise RuntimeError(f"cannot open Zenoh session (mode={cfg.mode}, connect={list(cfg.connect)}, "
-                           f"listen={list(cfg.listen)}): {exc}") from exc
+                           f"listen={list(cfg.listen)}, user={principal_of(cfg, service, principal)}): {exc}") from exc

@@ -18,13 +18,14 @@ def tool_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return parser
 
 
-def tool_node(args: argparse.Namespace, name: str, *, announce: bool = False) -> Node:
+def tool_node(args: argparse.Namespace, name: str, *, announce: bool = False, principal: str = "operator") -> Node:
     """A node for a tool: options from ``args`` and ``KAGAMI_*``; a unique id unless one is given.
 
     ``announce=False``: no liveliness token and no health (the tool is not a service).
+    ``principal``: whose credentials it uses (``kagami.protocol.keys.PRINCIPALS``; ``--user`` wins).
     """
     common = cfgmod.build(cfgmod.CommonConfig, args, os.environ, "KAGAMI")
     if not common.service_id:
         sid = name if announce else f"cli-{name}-{os.getpid()}"
         common = dataclasses.replace(common, service_id=sid)
-    return Node(name if announce else f"cli-{name}", common, announce=announce)
+    return Node(name if announce else f"cli-{name}", common, announce=announce, principal=principal)

@@ -68,7 +68,7 @@ def sim_main(argv: Sequence[str]) -> int:
         return EXIT_USAGE
     camera: list[DepthSimulator] = []  # made on the loop's thread: an EGL context is current on one thread only
     duration = getattr(skeleton, "duration", None)
-    node = tool_node(args, "depth-sim", announce=True)
+    node = tool_node(args, "depth-sim", announce=True, principal="camera")
     install_signal_handlers(node.stop)
     images = node.publisher("sensor/depth", DepthImage)
     truths = node.publisher("sensor/depth/truth", BodyKeypoints)

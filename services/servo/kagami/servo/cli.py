@@ -125,7 +125,7 @@ def _parser() -> argparse.ArgumentParser:
 def _node(common: cfgmod.CommonConfig) -> Node:
     if not common.service_id:
         common = cfgmod.CommonConfig(**{**common.__dict__, "service_id": f"cli-servo-identify-{os.getpid()}"})
-    return Node("cli-servo-identify", common, announce=False)
+    return Node("cli-servo-identify", common, announce=False, principal="servo")
 
 
 def _positions(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

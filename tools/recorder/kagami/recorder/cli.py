@@ -88,7 +88,7 @@ def record_main(argv: Sequence[str]) -> int:
     if args.out.suffix != ".rrd":
         print("kagami record: the output file must end in .rrd", file=sys.stderr)
         return 2
-    node = tool_node(args, "recorder", announce=True)
+    node = tool_node(args, "recorder", announce=True, principal="recorder")
     poser = None
     if not args.no_robot:
         from kagami.robot import ProfileError, build_model, load_profile
@@ -160,7 +160,7 @@ def replay_main(argv: Sequence[str]) -> int:
     if not events:
         print(f"kagami replay: {args.recording} holds no {', '.join(only)} messages", file=sys.stderr)
         return 1
-    node = tool_node(args, "replay", announce=True)
+    node = tool_node(args, "replay", announce=True, principal="recorder")
     stop = threading.Event()
     install_signal_handlers(stop)
     pubs = {k: node.publisher(k, topic_for_key(f"kagami/x/{k}").message) for k in only}
