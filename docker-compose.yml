@@ -17,6 +17,17 @@
 #   KAGAMI_BIND               host address of the published ports  [127.0.0.1: this machine only]
 #   KAGAMI_ROUTER_HOST_PORT   host port of the router (tools outside connect to tcp/HOST:PORT) [7447]
 #   KAGAMI_CONSOLE_HOST_PORT  host port of the console web page    [8080]
+#   KAGAMI_CREDENTIALS_DIR    credentials made by `kagami certs DIR` [./credentials]: REQUIRED,
+#                             the router refuses every client without them (see deploy/README.md)
+#   KAGAMI_CREDENTIALS_GID    group that may read the credential files (`id -g` of whoever ran
+#                             `kagami certs`; the containers' user joins it)  [1000]
+#   KAGAMI_CONSOLE_TOKEN      the console's login token            [a new one each start, logged]
+#
+# Security (on by default): every container logs in to the router with its own user/password and
+# certificate (mutual TLS on tls/router:7447), and the router enforces the access control generated
+# from the key table (kagami.protocol.keys.TOPICS): each service publishes only its own keys.
+# Make the credentials once:  kagami certs ./credentials   (only ca.pem and each service's own
+# folder are mounted into its container, read-only; nothing is in the image).
 # Service options: KAGAMI_<SERVICE>_<OPTION> in a service's `environment` (for example in a
 # docker-compose.override.yml); `docker compose run --rm sync python -m kagami.sync --help` lists them.
 
@@ -33,11 +44,13 @@ x-kagami: &kagami
   depends_on:
     router:
       condition: service_healthy
+  group_add: ["${KAGAMI_CREDENTIALS_GID:-1000}"]
 
 x-env: &env
   KAGAMI_ROBOT: ${KAGAMI_ROBOT:-talos}
   KAGAMI_MODE: client
-  KAGAMI_CONNECT: tcp/router:7447
+  KAGAMI_CONNECT: tls/router:7447
+  KAGAMI_CREDENTIALS: /run/kagami/credentials
   KAGAMI_LOG_LEVEL: ${KAGAMI_LOG_LEVEL:-info}
   KAGAMI_LOG_FORMAT: ${KAGAMI_LOG_FORMAT:-text}
 
@@ -56,9 +69,14 @@ services:
     restart: unless-stopped
     environment:
       <<: *env
-      KAGAMI_CONNECT: tcp/127.0.0.1:7447
+      KAGAMI_CONNECT: tls/127.0.0.1:7447
+      KAGAMI_USER: router
+      KAGAMI_ROUTER_CREDENTIALS: /run/kagami/credentials
       KAGAMI_ROUTER_LOG_LEVEL: ${KAGAMI_LOG_LEVEL:-info}
       KAGAMI_ROUTER_LOG_FORMAT: ${KAGAMI_LOG_FORMAT:-text}
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/router:/run/kagami/credentials/router:ro
     ports:
       - "${KAGAMI_BIND:-127.0.0.1}:${KAGAMI_ROUTER_HOST_PORT:-7447}:7447"
     healthcheck:
@@ -70,7 +88,12 @@ services:
   perception:
     <<: *kagami
     command: ["python", "-m", "kagami.perception"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: perception
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/perception:/run/kagami/credentials/perception:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "perception"]
@@ -78,7 +101,12 @@ services:
   speech:
     <<: *kagami
     command: ["python", "-m", "kagami.speech"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: speech
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/speech:/run/kagami/credentials/speech:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "speech"]
@@ -86,7 +114,12 @@ services:
   sync:
     <<: *kagami
     command: ["python", "-m", "kagami.sync"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: sync
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/sync:/run/kagami/credentials/sync:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "sync"]
@@ -94,7 +127,12 @@ services:
   retarget:
     <<: *kagami
     command: ["python", "-m", "kagami.retarget"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: retarget
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/retarget:/run/kagami/credentials/retarget:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "retarget"]
@@ -102,7 +140,12 @@ services:
   servo:
     <<: *kagami
     command: ["python", "-m", "kagami.servo"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: servo
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/servo:/run/kagami/credentials/servo:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "servo"]
@@ -110,7 +153,12 @@ services:
   sim:
     <<: *kagami
     command: ["python", "-m", "kagami.sim"]
-    environment: *env
+    environment:
+      <<: *env
+      KAGAMI_USER: sim
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/sim:/run/kagami/credentials/sim:ro
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "sim"]
@@ -120,8 +168,13 @@ services:
     command: ["python", "-m", "kagami.console"]
     environment:
       <<: *env
+      KAGAMI_USER: console
       KAGAMI_CONSOLE_HOST: 0.0.0.0
       KAGAMI_CONSOLE_PORT: "8080"
+      KAGAMI_CONSOLE_TOKEN: ${KAGAMI_CONSOLE_TOKEN:-}
+    volumes:
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
+      - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/console:/run/kagami/credentials/console:ro
     ports:
       - "${KAGAMI_BIND:-127.0.0.1}:${KAGAMI_CONSOLE_HOST_PORT:-8080}:8080"
     healthcheck:

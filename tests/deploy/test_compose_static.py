@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from kagami.protocol.keys import PRINCIPALS
 from kagami.runtime.config import CommonConfig, env_names
 from kagami.runtime.registry import SERVICES
 from kagami.runtime.router import RouterConfig
@@ -86,15 +87,40 @@ def test_services_join_the_router_as_clients(compose_spec, deploy) -> None:
         env = {k: deploy.substitute(v) for k, v in deploy.environment(service).items()}
         assert env["KAGAMI_MODE"] == "client", f"{name}: must be a Zenoh client"
         if name == "router":
-            assert env["KAGAMI_CONNECT"] == f"tcp/127.0.0.1:{port}", "router health check connects to itself"
+            assert env["KAGAMI_CONNECT"] == f"tls/127.0.0.1:{port}", "router health check connects to itself"
             own = set(env_names(RouterConfig, "KAGAMI_ROUTER"))
         else:
-            assert env["KAGAMI_CONNECT"] == f"tcp/router:{port}", f"{name}: must connect to the router service"
+            assert env["KAGAMI_CONNECT"] == f"tls/router:{port}", f"{name}: must connect to the router over TLS"
             assert service["depends_on"]["router"]["condition"] == "service_healthy"
             own = {k for k in env if k.startswith(f"KAGAMI_{name.upper()}_")}
         assert env["KAGAMI_ROBOT"] == "talos"
         unknown = set(env) - common_env - own
         assert not unknown, f"{name}: environment variables no option reads: {sorted(unknown)}"
+
+
+def test_every_container_logs_in_with_only_its_own_credentials(compose_spec, deploy) -> None:
+    """Authentication and access control are on by default: each container is its own principal and
+    gets only the CA certificate and its own credentials folder, read-only, from the host (never the
+    image); the router gets the user dictionary through --credentials and listens on TLS only."""
+    principals = {p.name for p in PRINCIPALS}
+    for name, service in _services(compose_spec).items():
+        env = {k: deploy.substitute(v) for k, v in deploy.environment(service).items()}
+        assert env.get("KAGAMI_USER") == name and name in principals, f"{name}: KAGAMI_USER must be its principal"
+        mount = env["KAGAMI_CREDENTIALS"]
+        volumes = sorted(deploy.substitute(v) for v in service.get("volumes", []))
+        assert volumes == sorted([f"./credentials/ca.pem:{mount}/ca.pem:ro", f"./credentials/{name}:{mount}/{name}:ro"]), \
+            f"{name}: mounts {volumes}"
+        assert deploy.substitute(str(service["group_add"][0]), {"KAGAMI_CREDENTIALS_GID": "1234"}) == "1234"
+        if name == "router":
+            assert env["KAGAMI_ROUTER_CREDENTIALS"] == mount, "the router must enforce credentials by default"
+    import json
+
+    import zenoh
+
+    endpoints = json.loads(zenoh.Config.from_file(str(deploy.ROUTER_CONFIG)).get_json("listen/endpoints"))
+    assert all(e.startswith("tls/") for e in endpoints), f"the router must listen on TLS only: {endpoints}"
+    ignore = (deploy.REPO / ".dockerignore").read_text().split()
+    assert "credentials" in ignore, "credentials must never be copied into the image"
 
 
 def test_service_specific_environment_names_real_options(compose_spec, deploy) -> None:

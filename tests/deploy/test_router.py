@@ -21,44 +21,9 @@ from kagami.protocol import alive_key, alive_prefix
 from kagami.runtime.config import ZenohConfig
 from kagami.runtime.session import open_session
 from support.harness import free_port
+from support.router import RouterProcess
 
 ROUTER_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "zenoh-router.json5"
-
-
-class RouterProcess:
-    """``python -m kagami.runtime.router`` with its output in a temporary file; always reaped."""
-
-    def __init__(self, *args: str) -> None:
-        self._log = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen([sys.executable, "-m", "kagami.runtime.router", *args], stdout=self._log,
-                                     stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                                     start_new_session=True)
-
-    def output(self) -> str:
-        self._log.flush()
-        self._log.seek(0)
-        return self._log.read()
-
-    def wait_output(self, text: str, timeout: float = 30.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            out = self.output()
-            if text in out:
-                return out
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"router never printed {text!r} (exit code {self.proc.poll()}); output:\n{self.output()}")
-
-    def stop(self, timeout: float = 15.0) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        return self.proc.returncode
 
 
 @pytest.fixture

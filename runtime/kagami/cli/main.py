@@ -1,7 +1,7 @@
 """The ``kagami`` command: run the stack and talk to it.
 
 Built-in commands live in this package (``up``, ``echo``, ``say``, ``status``, ``schema``,
-``keys``); the others are provided by service and tool packages, listed in
+``keys``, ``certs``, ``acl``); the others are provided by service and tool packages, listed in
 :mod:`kagami.runtime.registry`.
 """
 
@@ -21,6 +21,8 @@ BUILTINS: tuple[Command, ...] = (
     Command("status", "kagami.cli.tools:status_main", "list alive services with their rates and error counts"),
     Command("schema", "kagami.cli.tools:schema_main", "print the JSON Schema of a message (or --write all)"),
     Command("keys", "kagami.cli.tools:keys_main", "list every key expression (or --markdown)"),
+    Command("certs", "kagami.cli.trust:certs_main", "make a local CA, certificates and passwords (credentials DIR)"),
+    Command("acl", "kagami.cli.trust:acl_main", "print the access control generated from the key table"),
 )
 
 

@@ -4,7 +4,8 @@ router's user dictionary (the layout of :mod:`kagami.runtime.credentials`).
 Every principal's certificate has its name as common name (the router's access control matches it
 with mutual TLS) and is signed by the CA; the router's also names the hosts clients reach it by
 (``router``, ``localhost``, ``127.0.0.1`` and every ``--host``). Keys are ECDSA P-256; private keys
-and passwords are written owner-only (0600). Existing files are kept (a second run adds what is
+and passwords are readable by their owner and group only (0640: containers read them through the
+group of whoever ran the command, ``group_add`` in docker-compose.yml). Existing files are kept (a second run adds what is
 missing, and the router's certificate again when ``--host`` is given; ``--force`` remakes everything).
 """
 
@@ -38,7 +39,7 @@ def _name(cn: str) -> x509.Name:
 
 def _write(path: Path, data: bytes, private: bool) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o640 if private else 0o644)
     with os.fdopen(fd, "wb") as f:
         f.write(data)
 

@@ -78,6 +78,8 @@ def router_config(cfg: RouterConfig) -> tuple[zenoh.Config, list[str]]:
     zc.insert_json5("listen/endpoints", json.dumps(listen))
     if not cfg.config:
         zc.insert_json5("scouting/multicast/enabled", "false")
+    if any(e.startswith("tls/") for e in listen) and not cfg.credentials:
+        raise ValueError(f"tls/ endpoints ({', '.join(listen)}) need --credentials (a certificate; `kagami certs DIR`)")
     if cfg.credentials:
         for path, value in router_entries(cfg.credentials).items():
             zc.insert_json5(path, json.dumps(value))
