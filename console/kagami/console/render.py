@@ -97,3 +97,12 @@ def collision_html(pair: tuple[str, str] | None, distance: float | None, warn: b
     color = "#e03131" if warn else "#495057"
     return (f'<div id="collision" data-warn="{str(warn).lower()}" style="font-size:0.85em;color:{color}">'
             f'nearest pair: {escape(pair[0])} ↔ {escape(pair[1])}: {100 * distance:.1f} cm</div>')
+
+
+def control_html(who: str | None) -> str:
+    """Who is in control (``data-holder`` is empty when nobody is)."""
+    if who is None:
+        return ('<div id="control" data-holder="" style="font-size:0.85em;color:#868e96">'
+                "Nobody is in control: watching only (the e-stop works for everyone)</div>")
+    return (f'<div id="control" data-holder="{escape(who)}" style="font-size:0.85em;color:#1971c2">'
+            f"In control: <b>{escape(who)}</b></div>")

@@ -1,18 +1,26 @@
 """Kagami operator console: the robot, the human and every service's health in the browser (viser).
 
-Open the printed URL. The console binds to localhost unless ``--host`` says otherwise (viser has
-no authentication). Several browsers may watch at once; they share one panel.
+Open the printed URL (it carries the login token, like a notebook server's). The console binds to
+localhost unless ``--host`` says otherwise; on any other address a login token is required
+(``--token`` / ``KAGAMI_CONSOLE_TOKEN``, or a new random one printed at start) and the WebSocket
+is accepted only from the page's own origin. Several browsers may watch at once; they share one
+panel; one of them at a time is in control (Take control), the others may only e-stop (or stop).
+Every command is audited on ``console/audit`` (who, when, what, the answer).
 """
 
 from __future__ import annotations
 
+import re
+import secrets
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import viser
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
+from kagami.protocol import (AuditEntry, BodyKeypoints, ExternalWrench, HandCommand, JointReference, JointState,
                              RetargetStatus, ServiceHealth, ServoCommand, ServoStatus, SourceControl, SpeechCommand,
                              TaskFrame, Utterance)
 from kagami.runtime import Node, Publisher, opt, profile_opt, run_service
@@ -20,17 +28,22 @@ from kagami.runtime import Node, Publisher, opt, profile_opt, run_service
 from . import actions
 from .actions import PushSpec
 from .badge import badge
+from .control import ControlDesk
+from .gate import Policy, Refusal, is_loopback
 from .history import validate_text
 from .robot import ConsoleRobot, load_robot
 from .scene import RobotScene
 from .state import ConsoleState
 from .ui import WARN, ConsoleUi
 from .views import SceneTracker
+from .webgate import gated_server, remote_address
+
+TOKEN_CHARS = re.compile(r"^[A-Za-z0-9._~-]{16,200}$")
 
 
 @dataclass(frozen=True)
 class ConsoleConfig:
-    host: str = opt("127.0.0.1", "address the web server binds (0.0.0.0 exposes it: viser has no authentication)")
+    host: str = opt("127.0.0.1", "address the web server binds (anything but loopback requires the login token)")
     port: int = opt(8080, "web server port (viser takes the next free one if taken; the URL is logged)")
     profile: str = profile_opt("robot profile (name or .toml path) whose model is drawn; 'none' draws no robot")
     render_hz: float = opt(30.0, "3-D scene update rate")
@@ -41,13 +54,34 @@ class ConsoleConfig:
     push_left: str = opt("arm_left_7_link", "body pushed by 'Push the arm' (left)")
     push_right: str = opt("arm_right_7_link", "body pushed by 'Push the arm' (right)")
     clips: tuple[str, ...] = opt((), "BVH clips offered for the bvh motion source (comma-separated; empty: free text)")
+    auth: Literal["auto", "token", "none"] = opt("auto", "login token: auto = required unless --host is loopback "
+                                                       "(or --token is given); token = always; none = never "
+                                                       "(loopback --host only)")
+    token: str = opt("", "the login token (16+ of A-Z a-z 0-9 . _ ~ -; prefer KAGAMI_CONSOLE_TOKEN); empty: a new "
+                         "random one each start, printed in the URL")
+    allowed_origins: tuple[str, ...] = opt((), "extra Origins (scheme://host:port) whose pages may open the "
+                                                "console's WebSocket, besides its own")
+
+
+def login_policy(cfg: ConsoleConfig) -> Policy:
+    """The gate's policy from the options; ValueError for a token that cannot be or a token-less
+    console on a non-loopback address."""
+    required = cfg.auth == "token" or (cfg.auth == "auto" and (bool(cfg.token) or not is_loopback(cfg.host)))
+    if cfg.auth == "none" and not is_loopback(cfg.host):
+        raise ValueError(f"--auth none is only allowed on a loopback --host, not {cfg.host!r}")
+    if cfg.token and not TOKEN_CHARS.match(cfg.token):
+        raise ValueError("--token must be 16 to 200 characters of A-Z a-z 0-9 . _ ~ -")
+    token = (cfg.token or secrets.token_urlsafe(24)) if required else ""
+    return Policy(token=token, origins=cfg.allowed_origins)
 
 
 class Operator:
     """The publishing side of the buttons (see :class:`kagami.console.ui.Operator`)."""
 
-    def __init__(self, node: Node, state: ConsoleState) -> None:
-        self.node, self.state = node, state
+    def __init__(self, node: Node, state: ConsoleState, server: viser.ViserServer, names: dict[int, str]) -> None:
+        self.node, self.state, self.server, self.names = node, state, server, names
+        self.desk = ControlDesk()
+        self.audit_pub: Publisher[AuditEntry] = node.publisher("console/audit", AuditEntry)
         self.utter: Publisher[Utterance] = node.publisher("speech/utterance", Utterance)
         self.servo_pub: Publisher[ServoCommand] = node.publisher("servo/command", ServoCommand)
         self.hands: Publisher[HandCommand] = node.publisher("hands/command", HandCommand)
@@ -87,6 +121,53 @@ class Operator:
         return self._heard(self.wrench, "simulator", f"pushing {spec.body} {spec.direction} with {spec.force_n:g} N "
                                                      f"for {spec.duration_s:g} s")
 
+    # ---------------------------------------------------------------- control and audit
+    def _client(self, client: int | None) -> str:
+        return f"browser {client} ({remote_address(self.server, client)})" if client is not None else "server"
+
+    def audit(self, client: int | None, command: str, outcome: str, answer: str) -> None:
+        """Publish one audit entry and log it (``audit_<outcome>`` counters)."""
+        entry = AuditEntry(header=self.audit_pub.header(), operator=self.desk.name_of(client)[:64],
+                           client=self._client(client)[:128], command=command[:500], outcome=outcome,  # type: ignore[arg-type]
+                           answer=answer[:500])
+        self.audit_pub.put(entry)
+        self.node.metrics.count(f"audit_{outcome}")
+        self.node.log.info(f"audit: {command} -> {outcome}: {answer}",
+                           extra={"operator": entry.operator, "client": entry.client, "command": command,
+                                  "outcome": outcome})
+
+    def run(self, client: int | None, command: str, action: Callable[[], str]) -> str:
+        refusal = self.desk.refusal(client, command)
+        if refusal is not None:
+            self.audit(client, command, "refused", refusal)
+            raise ValueError(refusal)
+        try:
+            answer = action()
+        except ValueError as exc:
+            self.audit(client, command, "error", str(exc))
+            raise
+        self.audit(client, command, "done", answer)
+        return answer
+
+    def take_control(self, client: int | None) -> str:
+        if client is None:
+            return "only a browser can take control"
+        text = self.desk.take(client, self.names.get(client, ""), remote_address(self.server, client), time.time())
+        self.audit(client, "take control", "control", text)
+        return text
+
+    def release_control(self, client: int | None) -> str:
+        text = self.desk.release(client) if client is not None else None
+        if text is None:
+            return "this browser is not in control"
+        self.audit(client, "release control", "control", text)
+        return text
+
+    def disconnected(self, client: int) -> None:
+        text = self.desk.release(client, "disconnected: nobody is in control")
+        if text is not None:
+            self.audit(client, "release control", "control", text)
+
 
 class ConsoleService:
     """Wires state, scene and panel to the node (created by :func:`setup`)."""
@@ -97,9 +178,13 @@ class ConsoleService:
         if self.robot is not None and self.robot.mesh_errors:
             node.log.warning(f"{len(self.robot.mesh_errors)} visual meshes not loaded: {self.robot.mesh_errors[0]}")
         self.state = ConsoleState(reply_timeout_s=cfg.reply_timeout_s)
-        self.server = viser.ViserServer(host=cfg.host, port=cfg.port, verbose=False)
-        self.url = f"http://{cfg.host}:{self.server.get_port()}"
-        self.ops = Operator(node, self.state)
+        self.policy = login_policy(cfg)
+        self.server = gated_server(self.policy, self._refused, host=cfg.host, port=cfg.port, verbose=False)
+        self.url = f"http://{cfg.host}:{self.server.get_port()}" + (f"/?token={self.policy.token}" if self.policy.token else "")
+        self.names: dict[int, str] = {}
+        self.ops = Operator(node, self.state, self.server, self.names)
+        self.server.on_client_connect(self._connected)
+        self.server.on_client_disconnect(lambda client: self.ops.disconnected(client.client_id))
         self.ui = ConsoleUi(self.server, self.ops, robot_name=self.robot.name if self.robot else "no robot model",
                             push_bodies={"left arm": cfg.push_left, "right arm": cfg.push_right}, clips=cfg.clips)
         self.scene = RobotScene(self.server, self.robot)
@@ -119,8 +204,24 @@ class ConsoleService:
         node.rate_loop(cfg.panel_hz, self.panels, name="panels")
         self._unknown_logged = False
         self._ghost = None
-        node.log.info(f"console at {self.url}", extra={"url": self.url})
+        if self.policy.token:
+            node.log.info("console login token required (it is in the URL below; KAGAMI_CONSOLE_TOKEN sets it)")
+        else:
+            node.log.warning(f"console open to every local user without a token (loopback {cfg.host}; "
+                             "--auth token or a non-loopback --host requires one)")
         print(f"Kagami console: open {self.url}", flush=True)
+
+    def _refused(self, address: str, refusal: Refusal) -> None:
+        self.node.metrics.count(f"web_refused_{refusal.status}")
+        self.node.log.warning(f"web request from {address} refused ({refusal.status}): {refusal.body.decode().strip()[:120]}")
+
+    def _connected(self, client: viser.ClientHandle) -> None:
+        cid = client.client_id
+        self.names[cid] = f"browser {cid}"
+        name = client.gui.add_text("Your name", initial_value=self.names[cid],
+                                   hint="shown to everyone and in the audit trail when you take control")
+        name.on_update(lambda _: self.names.__setitem__(cid, str(name.value)))
+        self.node.log.info(f"browser {cid} connected from {remote_address(self.server, cid)}")
 
     def counters(self) -> dict[str, int]:
         return {**self.state.counter_values(), "browsers": len(self.server.get_clients())}
@@ -161,6 +262,8 @@ class ConsoleService:
                                  servo_alive=snap.servo_alive, estop_sent_at=snap.estop_sent_at,
                                  stale_s=self.cfg.servo_stale_s))
         self.ui.show_history(snap.history)
+        seat = self.ops.desk.seat
+        self.ui.show_control(seat.who if seat is not None else None)
         with self.state.lock:
             rows = self.state.board.rows(now)
         self.ui.show_services(rows)

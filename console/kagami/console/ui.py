@@ -1,7 +1,9 @@
 """The console's control panel in viser: e-stop, mode badge, command box with history, robot
 controls, services panel and live plots. Widgets are created on the server, so every browser
 that connects shares them. Button callbacks call an :class:`Operator` (the service's publisher
-side); a ValueError it raises is shown to the operator next to the control, never swallowed.
+side) through :meth:`Operator.run` with the clicking browser's id, which checks that browser may
+send the command (one operator in control, :mod:`kagami.console.control`) and audits it; a
+ValueError (refused or invalid) is shown next to the control, never swallowed.
 """
 
 from __future__ import annotations
@@ -29,6 +31,11 @@ class Operator(Protocol):
     def hand(self, side: str, action: str) -> str: ...
     def source(self, action: str, source: str, item: str) -> str: ...
     def push(self, spec: PushSpec) -> str: ...
+    def run(self, client: int | None, command: str, action: Callable[[], str]) -> str:
+        """Run ``action`` for browser ``client`` if it may send ``command``; ValueError if not."""
+        ...
+    def take_control(self, client: int | None) -> str: ...
+    def release_control(self, client: int | None) -> str: ...
 
 
 TEXT_SETTLE_S = 1.0
@@ -70,25 +77,31 @@ class ConsoleUi:
             self.estop = gui.add_button("EMERGENCY STOP", color="red", icon=viser.Icon.HAND_STOP,
                                         hint="Emergency stop (also: Esc key): sent straight to the servo, "
                                              "latches until Reset")
-            self.estop.on_click(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
+            self.estop.on_click(lambda ev: self._do(self.feedback, ev, "servo estop", lambda: op.servo("estop")))
             self.badge = gui.add_html(render.badge_html(Badge("unknown", "NO SERVO", "#868e96", "starting", None,
                                                               False)))
             self.servo_buttons = gui.add_button_group("Servo", ("Resume", "Stop", "Reset"),
                                                       hint="Resume tracking · hold posture · release a latched e-stop")
-            self.servo_buttons.on_click(lambda ev: self._do(self.feedback, lambda: op.servo(ev.target.value.lower())))
+            self.servo_buttons.on_click(lambda ev: self._do(self.feedback, ev, f"servo {ev.target.value.lower()}",
+                                                            lambda: op.servo(ev.target.value.lower())))
             self.feedback = gui.add_html(self._note(""))
+            self.control_info = gui.add_html(render.control_html(None))
+            self.control_buttons = gui.add_button_group("Control", ("Take control", "Release"),
+                                                        hint="One operator in control at a time; the others watch "
+                                                             "(the e-stop works for everyone)")
+            self.control_buttons.on_click(lambda ev: self._control(ev))
         safety.float(x=15, y=-80, width=330)  # bottom left, above the axes gizmo
         self.safety = safety
         hotkey = gui.add_command("Emergency stop", description="send an e-stop to the servo", hotkey="escape",
                                  icon=viser.Icon.HAND_STOP)
-        hotkey.on_trigger(lambda _: self._do(self.feedback, lambda: op.servo("estop")))
+        hotkey.on_trigger(lambda ev: self._do(self.feedback, ev, "servo estop", lambda: op.servo("estop")))
         tabs = gui.add_tab_group()
         # ---- command
         with tabs.add_tab("Command", viser.Icon.MESSAGE):
             self.command = gui.add_text("Command", initial_value="",
                                         hint="e.g. 'open left hand', 'move right hand forward', 'stop', 'resume'")
             self.send = gui.add_button("Send", icon=viser.Icon.SEND)
-            self.send.on_click(lambda _: self._say())
+            self.send.on_click(lambda ev: self._say(ev))
             self.command_note = gui.add_html(self._note(""))
             self.history = gui.add_html(render.history_html([]))
             self.nudge_panel = gui.add_html(render.nudges_html([], None))
@@ -97,21 +110,23 @@ class ConsoleUi:
             self.hands = {}
             for side in ("left", "right"):
                 group = gui.add_button_group(f"{side.capitalize()} hand", ("Open", "Close"))
-                group.on_click(lambda ev, s=side: self._do(self.robot_note, lambda: op.hand(s, ev.target.value.lower())))
+                group.on_click(lambda ev, s=side: self._do(self.robot_note, ev, f"hand {s} {ev.target.value.lower()}",
+                                                           lambda: op.hand(s, ev.target.value.lower())))
                 self.hands[side] = group
             self.source_kind = gui.add_dropdown("Motion source", ("synthetic", "bvh"), initial_value="synthetic")
             self.clip = (gui.add_dropdown("BVH clip", clips, initial_value=clips[0]) if clips
                          else gui.add_text("BVH clip", initial_value="", hint="clip file the perception service can read"))
             self.motion = gui.add_button_group("Motion", ("Start", "Stop"))
-            self.motion.on_click(lambda ev: self._do(self.robot_note, lambda: op.source(
-                ev.target.value.lower(), self.source_kind.value, str(self.clip.value))))
+            self.motion.on_click(lambda ev: self._do(self.robot_note, ev, f"motion {ev.target.value.lower()}",
+                                                     lambda: op.source(ev.target.value.lower(), self.source_kind.value,
+                                                                       str(self.clip.value))))
             self.push_arm = gui.add_dropdown("Push arm", tuple(push_bodies), initial_value=next(iter(push_bodies)))
             self.push_dir = gui.add_dropdown("Direction", tuple(PUSH_DIRECTIONS), initial_value="backward")
             self.push_force = gui.add_number("Force (N)", 40.0, min=1.0, max=500.0, step=1.0)
             self.push_time = gui.add_number("Duration (s)", 0.5, min=0.05, max=10.0, step=0.05)
             self.push_button = gui.add_button("Push the arm", icon=viser.Icon.HAND_FINGER,
                                               hint="Sends an ExternalWrench to the simulator: watch the mode go floating")
-            self.push_button.on_click(lambda _: self._do(self.robot_note, lambda: op.push(PushSpec(
+            self.push_button.on_click(lambda ev: self._do(self.robot_note, ev, "push", lambda: op.push(PushSpec(
                 push_bodies[self.push_arm.value], self.push_dir.value, float(self.push_force.value),
                 float(self.push_time.value)))))
             self.robot_note = gui.add_html(self._note(""))
@@ -136,13 +151,19 @@ class ConsoleUi:
         color = "#2f9e44" if ok and not text.startswith(WARN) else "#e03131"
         return f'<div class="note" style="font-size:0.85em;color:{color}">{text}</div>'
 
-    def _do(self, where: viser.GuiHtmlHandle, action: Callable[[], str]) -> None:
+    def _do(self, where: viser.GuiHtmlHandle, ev: object, command: str, action: Callable[[], str]) -> None:
         try:
-            self._set(where, self._note(render.escape(action())))
+            self._set(where, self._note(render.escape(self.op.run(getattr(ev, "client_id", None), command, action))))
         except ValueError as exc:
             self._set(where, self._note(render.escape(str(exc)), ok=False))
 
-    def _say(self) -> None:
+    def _control(self, ev: object) -> None:
+        client = getattr(ev, "client_id", None)
+        take = getattr(getattr(ev, "target", None), "value", "") == "Take control"
+        text = self.op.take_control(client) if take else self.op.release_control(client)
+        self._set(self.feedback, self._note(render.escape(text)))
+
+    def _say(self, ev: object) -> None:
         # the browser throttles text updates (50 ms) but not clicks: a click right after typing can
         # arrive first, so give the text a moment before calling the box empty
         deadline = time.monotonic() + TEXT_SETTLE_S
@@ -150,7 +171,7 @@ class ConsoleUi:
             time.sleep(0.02)
         text = str(self.command.value)
         try:
-            msg = self.op.say(text)
+            msg = self.op.run(getattr(ev, "client_id", None), "say", lambda: self.op.say(text))
         except ValueError as exc:
             self._set(self.command_note, self._note(render.escape(str(exc)), ok=False))
             return
@@ -164,6 +185,9 @@ class ConsoleUi:
             handle.content = html
 
     # ------------------------------------------------------------------ updates
+    def show_control(self, who: str | None) -> None:
+        self._set(self.control_info, render.control_html(who))
+
     def show_badge(self, b: Badge) -> None:
         self._set(self.badge, render.badge_html(b))
 

@@ -97,4 +97,8 @@ def logs_for(suffix: str, msg: p.Message, previous_mode: str | None = None) -> l
         out += _scalars(f"rates/{msg.service}", list(msg.rates_out), list(msg.rates_out.values()))
     elif isinstance(msg, p.Utterance):
         out.append(("log/operator", rr.TextLog(f"{msg.operator}: {msg.text}")))
+    elif isinstance(msg, p.AuditEntry):
+        level = rr.TextLogLevel.WARN if msg.outcome in ("refused", "error") else rr.TextLogLevel.INFO
+        out.append(("log/audit", rr.TextLog(f"{msg.operator} [{msg.client}] {msg.command} -> {msg.outcome}: "
+                                            f"{msg.answer}", level=level)))
     return out
