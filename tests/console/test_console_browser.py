@@ -1,5 +1,9 @@
 """The console in a real browser (Debian chromium driven by Playwright, never a downloaded one).
 
+The console runs with its login token (``--auth token``; the page is opened with the printed URL).
+The first browser takes control and operates; a second browser watches: its Resume is refused,
+its e-stop goes through; every command is on ``console/audit``.
+
 Starts the console and the speech service on the test bus. The servo is stood in for (a real
 servo needs a simulator or robot behind it): the test publishes ServoStatus (tracking, then estop
 once the console's ServoCommand arrives), as the servo's contract says. The test's JointState moves the left elbow so the page shows a live robot.
@@ -14,14 +18,14 @@ from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointState, LoopStats, ServoCommand,
+from kagami.protocol import (AuditEntry, BodyKeypoints, ExternalWrench, HandCommand, JointState, LoopStats, ServoCommand,
                              ServoStatus, SourceControl)
 
 CHROMIUM = Path("/usr/bin/chromium")
 HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(600)
 
 
 class StandInServo:
@@ -90,6 +94,9 @@ def operate(browser, url: str, servo: StandInServo, artifacts_dir: Path, pages: 
     page.goto(url)
     page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
     print(f"page ready in {time.monotonic() - t0:.1f} s")
+    page.locator('#control[data-holder=""]').wait_for(timeout=20_000)  # nobody in control at start
+    page.get_by_role("button", name="Take control").click()
+    page.locator('#control[data-holder^="browser"]').wait_for(timeout=20_000)
     send_command(page, "open left hand")
     parsed = page.locator('.history-entry[data-status="parsed"]')
     parsed.wait_for(timeout=20_000)
@@ -140,15 +147,24 @@ def robot_controls(page, bus_out: dict) -> None:
     assert push.body == "arm_left_7_link" and push.force == [-40.0, 0.0, 0.0] and push.duration_s == 0.5
 
 
-def second_browser(browser, url: str, first, pages: list) -> None:
-    """Another browser (its own chromium process) watching at the same time sees the same state."""
+def second_browser(browser, url: str, first, pages: list, servo: StandInServo) -> None:
+    """Another browser (its own chromium process) watching at the same time sees the same state and
+    who is in control; it cannot resume (refused), but its e-stop goes through."""
     page = browser.new_page(viewport={"width": 800, "height": 600})
     pages.append(page)
     page.goto(url)
     page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=60_000)
     page.locator('.history-entry[data-status="rejected"]').wait_for(timeout=20_000)
     page.locator('.history-entry[data-status="parsed"]').wait_for(timeout=20_000)
+    page.locator('#control[data-holder^="browser"]').wait_for(timeout=20_000)
     assert first.locator('#mode-badge[data-mode="estop"]').count() == 1  # the first is still there
+    before = len(servo.commands.messages)
+    page.get_by_role("button", name="Resume").click()
+    page.locator(".note", has_text="refused:").first.wait_for(state="attached", timeout=60_000)
+    page.get_by_role("button", name="EMERGENCY STOP").click()
+    servo.commands.wait_for(lambda _: len(servo.commands.messages) > before, timeout=60)
+    time.sleep(0.5)
+    assert [c.action for c in servo.commands.messages[before:]] == ["estop"], "the watcher's resume went out"
 
 
 def test_console_in_browser(bus, start_console, start_service, artifacts_dir) -> None:
@@ -156,7 +172,8 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
         pytest.skip("Debian chromium not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
     t_start = time.monotonic()
-    console, url = start_console()
+    console, url = start_console("--auth", "token")
+    assert "?token=" in url
     print(f"console up in {time.monotonic() - t_start:.1f} s", flush=True)
     speech = start_service("speech")
     print(f"speech service ready at {time.monotonic() - t_start:.1f} s", flush=True)
@@ -164,6 +181,7 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
     bus_out = {"hands": bus.collect("hands/command", HandCommand),
                "source": bus.collect("perception/control", SourceControl),
                "wrench": bus.collect("sim/wrench", ExternalWrench)}
+    audit = bus.collect("console/audit", AuditEntry)
     stop = threading.Event()
     mover = threading.Thread(target=robot_motion, args=(bus, stop), daemon=True)
     mover.start()
@@ -178,7 +196,7 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
                 print(f"robot controls done at {time.monotonic() - t_start:.1f} s", flush=True)
                 # two browser processes: pages of one chromium share its software GPU and starve
                 other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
-                second_browser(other, url, pages[0], pages)
+                second_browser(other, url, pages[0], pages, servo)
                 print(f"second browser done at {time.monotonic() - t_start:.1f} s", flush=True)
             except Exception:
                 for i, pg in enumerate(pages):  # what the browser showed when it failed
@@ -199,3 +217,7 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
     assert console.proc.poll() is None, console.output()
     out = console.output()
     assert "Traceback" not in out, out
+    entries = [(e.command, e.outcome) for e in audit.messages]
+    assert ("take control", "control") in entries and ("servo estop", "done") in entries, entries
+    assert ("servo resume", "refused") in entries, entries
+    assert any(e.operator != "-" and e.command == "say" and e.outcome == "done" for e in audit.messages), entries

@@ -86,9 +86,7 @@ class ConsoleUi:
                                                             lambda: op.servo(ev.target.value.lower())))
             self.feedback = gui.add_html(self._note(""))
             self.control_info = gui.add_html(render.control_html(None))
-            self.control_buttons = gui.add_button_group("Control", ("Take control", "Release"),
-                                                        hint="One operator in control at a time; the others watch "
-                                                             "(the e-stop works for everyone)")
+            self.control_buttons = gui.add_button_group("Control", ("Take control", "Release"))
             self.control_buttons.on_click(lambda ev: self._control(ev))
         safety.float(x=15, y=-80, width=330)  # bottom left, above the axes gizmo
         self.safety = safety
