@@ -25,7 +25,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = pytest.mark.timeout(420)
 
 
 class StandInServo:

@@ -4,6 +4,8 @@ without the token or from a foreign Origin, and open with it (plain HTTP and Web
 from __future__ import annotations
 
 import http.client
+import http.cookiejar
+import urllib.request
 from urllib.parse import urlsplit
 
 import pytest
@@ -54,6 +56,11 @@ def test_console_requires_its_token_and_the_page_s_origin(start_console) -> None
         _ws(url, origin="http://evil.example", cookie=cookie)
     assert foreign.value.response.status_code == 403
     _ws(url, origin=base, cookie=cookie)  # the page's own origin with the cookie: viser accepts it
+
+    # a client that keeps cookies, as a browser does, follows the login redirect to the page
+    jar = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+    with jar.open(url, timeout=30) as page:
+        assert page.status == 200 and b"<html" in page.read(4096).lower()
 
     out = proc.output()
     assert "refused (401)" in out and "refused (403)" in out, out

@@ -12,6 +12,8 @@ import json
 import sys
 import threading
 import time
+import http.cookiejar
+import urllib.error
 import urllib.request
 from collections.abc import Iterator
 
@@ -66,12 +68,12 @@ def test_stack_comes_up_and_every_service_is_alive_through_the_router(stack: Sta
             cond.notify_all()
 
     # A Zenoh client on this host, joined only to the router's published loopback port.
-    endpoint = f"tcp/127.0.0.1:{stack.router_port}"
+    endpoint = stack.router
     session = None
     deadline = time.monotonic() + 180
     while session is None:
         try:
-            session = open_session(ZenohConfig(mode="client", connect=(endpoint,)))
+            session = open_session(stack.zenoh())
         except RuntimeError:
             if time.monotonic() > deadline:
                 raise AssertionError(f"the router never accepted a client on {endpoint}\n{stack.diagnostics()}")
@@ -104,14 +106,25 @@ def test_stack_comes_up_and_every_service_is_alive_through_the_router(stack: Sta
 
         # ServiceHealth (data, not only liveliness) crosses the router: `kagami status` on this host.
         out = _run([sys.executable, "-m", "kagami.cli", "status", "--json", "--wait", "5", "--robot", "talos",
-                    "--mode", "client", "--connect", endpoint], 180)
+                    "--mode", "client", "--connect", endpoint, "--credentials", stack.credentials], 180)
         status = json.loads(out.stdout)
         print("kagami status through the router:", {n: (s["state"], s["rates_out"]) for n, s in status.items()})
         for name in expected:
             assert status.get(name, {}).get("alive"), f"kagami status does not list {name}: {status}"
             assert status[name]["state"] != "unknown", f"no ServiceHealth from {name} through the router: {status}"
 
-        with urllib.request.urlopen(f"http://127.0.0.1:{stack.console_port}/", timeout=30) as page:
+        # security on by default: no credentials or a wrong password is refused by the router; the
+        # console answers only with its token
+        with pytest.raises(RuntimeError, match="cannot open Zenoh session"):
+            open_session(ZenohConfig(mode="client", connect=(endpoint,))).close()
+        with pytest.raises(RuntimeError, match="cannot open Zenoh session"):
+            open_session(ZenohConfig(mode="client", connect=(endpoint,), credentials=stack.credentials,
+                                     user="servo", password="wrong-password")).close()
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(f"http://127.0.0.1:{stack.console_port}/", timeout=30)
+        assert refused.value.code == 401
+        browser = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+        with browser.open(f"http://127.0.0.1:{stack.console_port}/?token={stack.console_token}", timeout=30) as page:
             assert page.status == 200
             assert b"<html" in page.read(4096).lower()
 

@@ -205,7 +205,7 @@ def test_teleop_compose(inputs, kin):
         t = time.monotonic()
         stack.run("up", "-d", timeout=900)
         stack.wait_router()
-        bus = TestBus(router=stack.router)
+        bus = TestBus(router=stack.router, credentials=stack.credentials)
         try:
             op = Teleop(bus, kin)
             for service in SERVICES:

@@ -12,12 +12,14 @@ import json
 import os
 import shutil
 import subprocess
+import tempfile
 import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
 
 from kagami.runtime import ZenohConfig
+from kagami.runtime.certs import make_credentials
 from kagami.runtime.session import open_session
 
 from .harness import free_port
@@ -92,14 +94,26 @@ class Stack:
         self.cwd = str(repo)
         self.image = image
         self.timings: dict[str, float] = {}
-        self.env = {**os.environ, "KAGAMI_BASE_IMAGE": base, "KAGAMI_IMAGE": image, "KAGAMI_BIND": "127.0.0.1",
+        # the stack's credentials (authentication, ACL and mutual TLS are on by default), made for
+        # this project only; the containers read them through the group of this process
+        self._credentials = tempfile.TemporaryDirectory(prefix="kagami-credentials-")
+        self.credentials = self._credentials.name
+        make_credentials(Path(self.credentials))
+        os.chmod(self.credentials, 0o750)
+        self.console_token = f"test-{uuid.uuid4().hex}"
+        self.env = {**os.environ, "KAGAMI_CREDENTIALS_DIR": self.credentials,
+                    "KAGAMI_CREDENTIALS_GID": str(os.getgid()), "KAGAMI_CONSOLE_TOKEN": self.console_token, "KAGAMI_BASE_IMAGE": base, "KAGAMI_IMAGE": image, "KAGAMI_BIND": "127.0.0.1",
                     "KAGAMI_ROUTER_HOST_PORT": str(self.router_port),
                     "KAGAMI_CONSOLE_HOST_PORT": str(self.console_port), "KAGAMI_ROBOT": "talos"}
 
     @property
     def router(self) -> str:
-        """The router's endpoint as seen from this host."""
-        return f"tcp/127.0.0.1:{self.router_port}"
+        """The router's endpoint as seen from this host (mutual TLS; the router's certificate names 127.0.0.1)."""
+        return f"tls/127.0.0.1:{self.router_port}"
+
+    def zenoh(self, user: str = "operator") -> ZenohConfig:
+        """A client config that logs in to this stack's router as ``user``."""
+        return ZenohConfig(mode="client", connect=(self.router,), credentials=self.credentials, user=user)
 
     def run(self, *args: str, timeout: float = 600, check: bool = True) -> subprocess.CompletedProcess[str]:
         return run([*self.compose, *args], timeout, env=self.env, check=check, cwd=self.cwd)
@@ -118,7 +132,7 @@ class Stack:
         deadline = time.monotonic() + timeout
         while True:
             try:
-                open_session(ZenohConfig(mode="client", connect=(self.router,))).close()
+                open_session(self.zenoh()).close()
                 return
             except RuntimeError:
                 if time.monotonic() > deadline:
@@ -137,3 +151,4 @@ class Stack:
         for c in left.values():  # a container compose could not stop
             subprocess.run(["docker", "rm", "-f", c["Id"]], capture_output=True, timeout=120)
         subprocess.run(["docker", "network", "rm", f"{self.project}_default"], capture_output=True, timeout=120)
+        self._credentials.cleanup()

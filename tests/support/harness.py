@@ -105,13 +105,15 @@ class TestBus:
 
     __test__ = False  # not a pytest test class
 
-    def __init__(self, robot: str = "talos", *, router: str | None = None) -> None:
+    def __init__(self, robot: str = "talos", *, router: str | None = None, credentials: str = "") -> None:
         """``router``: join a running stack as a Zenoh client of that router endpoint
-        (``tcp/HOST:PORT``) instead of listening on a port of the test's own."""
+        (``tcp/HOST:PORT``) instead of listening on a port of the test's own; ``credentials``: a
+        ``kagami certs`` directory to log in with, as the ``operator`` principal."""
         self.port = 0 if router else free_port()
         self.endpoint = router or f"tcp/127.0.0.1:{self.port}"
         self.robot = robot
-        zcfg = (ZenohConfig(mode="client", listen=(), connect=(router,), lease_ms=2000) if router else
+        zcfg = (ZenohConfig(mode="client", listen=(), connect=(router,), lease_ms=2000, credentials=credentials,
+                            user="operator" if credentials else "") if router else
                 ZenohConfig(mode="peer", listen=(self.endpoint,), connect=(), lease_ms=2000))
         common = CommonConfig(robot=robot, service_id=f"test-{uuid.uuid4().hex[:6]}", zenoh=zcfg)
         self.node = Node("test", common)

@@ -212,11 +212,14 @@ def resolve(robot: str, name: str) -> str:
 
 def markdown_table() -> str:
     """The key table of ``protocol/README.md``."""
-    rows = ["| key (under `kagami/<robot>/`) | message | published by | read by | rate | delivery | meaning |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| key (under `kagami/<robot>/`) | message | published by | read by | rate | delivery | "
+            "ACL: may publish / may read | meaning |",
+            "|---|---|---|---|---|---|---|---|"]
     for t in TOPICS:
+        pub = ", ".join(t.pub) if t.suffix != "health/*" else "each principal: its own `health/<id>`"
         rows.append(f"| `{t.suffix}` | `{t.message.__name__}` | {t.publishers} | {t.subscribers} | {t.rate} | "
-                    f"{t.delivery} | {t.doc} |")
+                    f"{t.delivery} | {pub or '—'} / {', '.join(t.readers)} | {t.doc} |")
     rows.append("| `@alive/<service>` | liveliness token | every service | `kagami status`, console, tests | — | — | "
+                "each principal: its own `@alive/<id>` / every principal | "
                 "Present while the service runs; deleted when it exits or its lease expires. |")
     return "\n".join(rows)

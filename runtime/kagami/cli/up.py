@@ -3,7 +3,8 @@
 Zenoh runs peer-to-peer on loopback with no router and no multicast: each service listens on its
 own port (7447 + its port index in kagami.runtime.registry) and connects to the others. A crashed
 service is restarted with exponential backoff; one that exits 2 (bad configuration) is not.
-Ctrl-C (or SIGTERM) stops every service cleanly.
+Ctrl-C (or SIGTERM) stops every service cleanly. The embedded stack is open (no authentication,
+no access control): it says so at start; the router deployment is the authenticated one.
 """
 
 from __future__ import annotations
@@ -24,6 +25,12 @@ from kagami.runtime.service import EXIT_USAGE
 BACKOFF_MAX_S = 30.0
 STABLE_S = 30.0
 """A service that ran this long before crashing restarts with the initial backoff again."""
+
+OPEN_WARNING = ("security: this embedded loopback stack is OPEN: no authentication, no access control, no TLS; "
+                "any process on this machine can publish any key (robot/command, servo/command included). For "
+                "several machines or a real robot use the router deployment with credentials (`kagami certs`, "
+                "docker-compose.yml, README: Security)")
+"""Said at every start of ``kagami up`` (the embedded stack trusts every local process)."""
 
 _URL = re.compile(r"https?://[^\s\"']+")
 
@@ -176,4 +183,5 @@ def main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     for s in services:
         sup.say(f"{s}: listens on {local_endpoint(s, args.base_port)}")
+    sup.say(OPEN_WARNING)
     return sup.run()
