@@ -143,7 +143,7 @@ TOPICS: tuple[Topic, ...] = (
     Topic("perception/control", m.SourceControl, "console, operator tools", "perception", "on demand",
           "Choose and start/stop the body motion source.", delivery="command",
           pub=("console", "operator"), sub=("perception",)),
-    Topic("console/audit", m.AuditEntry, "console", "recorder (kept in the .rrd), `kagami echo`", "per operator action",
+    Topic("console/audit", m.AuditEntry, "console", "recorder (kept in the .rrd), `kagami echo`", "on demand",
           "Audit trail: who did what in the console, when, and the answer (taking control included).",
           delivery="command", pub=("console",)),
     Topic("health/*", m.ServiceHealth, "every service (`health/<service>`)", "console, `kagami status`", "1 Hz",
