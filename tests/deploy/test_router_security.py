@@ -5,6 +5,7 @@ may subscribe only to what it reads, and the owners still get through."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -23,7 +24,7 @@ from kagami.protocol import alive_key, alive_prefix
 from kagami.protocol.keys import PRINCIPALS, TOPICS
 from kagami.runtime.certs import make_credentials
 from kagami.runtime.config import ZenohConfig
-from kagami.runtime.session import open_session
+from kagami.runtime.session import open_session, zenoh_config
 from support.harness import free_port
 from support.router import RouterProcess
 
@@ -199,6 +200,12 @@ def test_a_real_service_logs_in_and_its_health_comes_through(secure_router: str,
             log.seek(0)
             assert seen.is_set() and health.is_set(), f"sync never came through (token {seen.is_set()}, health " \
                                                       f"{health.is_set()}); output:\n{log.read()}"
+            # `kagami status` takes the credentials (it logs in as `operator`) and sees sync
+            out = subprocess.run([sys.executable, "-m", "kagami.cli", "status", "--json", "--wait", "2", "--robot",
+                                  robot, "--mode", "client", "--connect", secure_router, "--credentials",
+                                  str(credentials)], capture_output=True, text=True, timeout=120)
+            assert out.returncode == 0, out.stderr
+            assert json.loads(out.stdout)["sync"]["alive"] is True, out.stdout
         finally:
             if svc.poll() is None:
                 os.killpg(svc.pid, signal.SIGTERM)
@@ -226,5 +233,58 @@ def test_router_refuses_tls_without_credentials() -> None:
     try:
         assert proc.proc.wait(30) == 1
         assert "need --credentials" in proc.output(), proc.output()
+    finally:
+        proc.stop()
+
+
+def test_a_password_without_its_certificate_publishes_nothing(secure_router: str, credentials: Path) -> None:
+    """The servo's password presented with the console's certificate: the link opens (both are
+    valid) but the subject needs user and certificate common name to agree, so nothing is allowed."""
+    robot = f"sec{uuid.uuid4().hex[:6]}"
+    zc = zenoh_config(ZenohConfig(mode="client", connect=(secure_router,), lease_ms=2000,
+                                  credentials=str(credentials), user="servo"))
+    zc.insert_json5("transport/link/tls/connect_certificate", json.dumps(str(credentials / "console" / "cert.pem")))
+    zc.insert_json5("transport/link/tls/connect_private_key", json.dumps(str(credentials / "console" / "key.pem")))
+    with login(secure_router, credentials, "operator") as watcher:
+        inbox = Inbox(watcher, robot)
+        try:
+            mixed = zenoh.open(zc)
+        except zenoh.ZError:
+            mixed = None  # refused outright: as good
+        if mixed is not None:
+            with mixed:
+                time.sleep(0.3)
+                _put_everything(mixed, robot, "mixed", _suffixes())
+        time.sleep(1.0)
+        assert inbox.snapshot() == set(), f"a mismatched user/certificate published: {inbox.snapshot()}"
+        inbox.sub.undeclare()
+
+
+def test_user_password_over_tcp_authenticates_and_the_acl_still_applies(credentials: Path) -> None:
+    """A router with credentials on a tcp/ endpoint (no TLS): user/password and the ACL, subjects by
+    user name only."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = RouterProcess("--credentials", str(credentials), "--listen", endpoint)
+    robot = f"sec{uuid.uuid4().hex[:6]}"
+    try:
+        out = proc.wait_output(f"router listening on {endpoint}")
+        assert "access control from the key table (default deny), no TLS (tcp)" in out, out
+        with pytest.raises(RuntimeError, match="cannot open Zenoh session"):
+            open_session(ZenohConfig(mode="client", connect=(endpoint,))).close()
+        pw = {name: (credentials / name / "password").read_text().strip() for name in ("operator", "servo", "sim")}
+        cfg = {name: ZenohConfig(mode="client", connect=(endpoint,), lease_ms=2000, user=name, password=pw[name])
+               for name in pw}
+        with open_session(cfg["operator"]) as watcher:
+            inbox = Inbox(watcher, robot)
+            with open_session(cfg["servo"]) as servo, open_session(cfg["sim"]) as sim:
+                time.sleep(0.3)
+                _put_everything(servo, robot, "servo", ["robot/command"])
+                _put_everything(sim, robot, "sim", ["robot/command", "servo/command"])
+                deadline = time.monotonic() + 10
+                while not inbox.snapshot() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                time.sleep(0.3)
+            assert inbox.snapshot() == {("robot/command", "servo")}, inbox.snapshot()
+            inbox.sub.undeclare()
     finally:
         proc.stop()
