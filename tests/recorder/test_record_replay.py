@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from kagami.protocol import BodyKeypoints, HeadPose, JointState, ServoStatus
+from kagami.protocol import AuditEntry, BodyKeypoints, HeadPose, JointState, ServoStatus
 from kagami.recorder.rrd import read_raw
 from kagami.robot import load_profile
 from support.harness import TestBus
@@ -26,6 +26,7 @@ def _feed(bus: TestBus, stop: threading.Event, sent: list) -> None:
     head = bus.publisher("human/head", HeadPose)
     state = bus.publisher("robot/state", JointState)
     status = bus.publisher("servo/status", ServoStatus)
+    audit = bus.publisher("console/audit", AuditEntry)  # the console's audit trail is kept too
     joints = list(load_profile("talos").active_joints)
     i = 0
     while not stop.is_set():
@@ -38,6 +39,9 @@ def _feed(bus: TestBus, stop: threading.Event, sent: list) -> None:
                              qd=[0.0] * len(joints), tau=[0.0] * len(joints)))
         status.put(ServoStatus(header=status.header(), mode="tracking" if i < 10 else "floating", contact=i >= 10,
                                residual=0.1 * i, threshold=1.0))
+        if i % 20 == 0:
+            audit.put(AuditEntry(header=audit.header(), operator="alice", client="browser 0 (127.0.0.1)",
+                                 command="servo resume", outcome="done", answer="resume sent"))
         i += 1
         time.sleep(0.05)
 
@@ -83,6 +87,7 @@ def test_record_writes_a_valid_rerun_file(recording: tuple[Path, list]) -> None:
     entities = {c.entity_path for c in RrdReader(out).stream().to_chunks()}
     assert "/human/keypoints" in entities and "/human/skeleton" in entities
     assert "/plots/head/pan" in entities and "/log/servo" in entities
+    assert "/log/audit" in entities, "the console's audit trail must be in the recording"
     assert any(e.startswith("/robot/") for e in entities), "robot meshes missing"
     raw = read_raw(out)
     kinds = {s for _, s, _ in raw}
