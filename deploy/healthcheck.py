@@ -4,8 +4,9 @@
     python deploy/healthcheck.py --router      # a Zenoh client session to the router opens
 
 Joins the network exactly as the services do, from the same environment (KAGAMI_MODE,
-KAGAMI_CONNECT, KAGAMI_ROBOT, ...: see kagami.runtime.config), so a healthy service container
-is one whose token the router delivers. Exit 0: healthy; 1: not (the reason on stderr).
+KAGAMI_CONNECT, KAGAMI_ROBOT, KAGAMI_CREDENTIALS and KAGAMI_USER (it logs in as the container's
+own principal): see kagami.runtime.config), so a healthy service container is one whose token the
+router delivers. Exit 0: healthy; 1: not (the reason on stderr).
 """
 
 from __future__ import annotations

@@ -59,6 +59,7 @@ def test_up_stops_cleanly_on_sigint() -> None:
     assert proc.returncode == 0, out
     assert "stopped" in out
     assert "Traceback" not in out
+    assert "embedded loopback stack is OPEN: no authentication" in out, "kagami up must say it is open"
 
 
 def test_children_die_with_a_killed_supervisor() -> None:
