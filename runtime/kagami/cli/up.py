@@ -5,7 +5,9 @@ own port (7447 + its port index in kagami.runtime.registry) and connects to the 
 service is restarted with exponential backoff; one that exits 2 (bad configuration) is not.
 Ctrl-C (or SIGTERM) stops every service cleanly. ``--body SPEC`` is passed to perception (e.g.
 ``--body depth:sim:CLIP.bvh``: perception runs the simulated depth camera and the body detector,
-so the stack shows camera → detector → sync → retarget → servo → sim).
+so the stack shows camera → detector → sync → retarget → servo → sim). The embedded stack is open
+(no authentication, no access control): it says so at start; the router deployment is the
+authenticated one.
 """
 
 from __future__ import annotations
@@ -26,6 +28,12 @@ from kagami.runtime.service import EXIT_USAGE
 BACKOFF_MAX_S = 30.0
 STABLE_S = 30.0
 """A service that ran this long before crashing restarts with the initial backoff again."""
+
+OPEN_WARNING = ("security: this embedded loopback stack is OPEN: no authentication, no access control, no TLS; "
+                "any process on this machine can publish any key (robot/command, servo/command included). For "
+                "several machines or a real robot use the router deployment with credentials (`kagami certs`, "
+                "docker-compose.yml, README: Security)")
+"""Said at every start of ``kagami up`` (the embedded stack trusts every local process)."""
 
 _URL = re.compile(r"https?://[^\s\"']+")
 
@@ -186,4 +194,5 @@ def main(argv: Sequence[str]) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     for s in services:
         sup.say(f"{s}: listens on {local_endpoint(s, args.base_port)}")
+    sup.say(OPEN_WARNING)
     return sup.run()

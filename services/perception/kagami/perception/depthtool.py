@@ -48,7 +48,7 @@ def serve(args, command: str, source: FrameSource, *, wait_for_subscriber: bool 
     ``wait_for_subscriber``: start the source once someone subscribes (a recording's start is not lost)."""
     from .depthmsg import camera_messages
 
-    node = tool_node(args, f"depth-{command}", announce=True)
+    node = tool_node(args, f"depth-{command}", announce=True, principal="camera")
     install_signal_handlers(node.stop)
     images = node.publisher("sensor/depth", DepthImage)
     truths = node.publisher("sensor/depth/truth", BodyKeypoints)
@@ -156,7 +156,7 @@ def record_main(argv: Sequence[str]) -> int:
     except (OSError, ValueError) as exc:
         return _fail("record", str(exc))
     lock = threading.Lock()
-    node = tool_node(args, "depth-record")
+    node = tool_node(args, "depth-record", principal="recorder")
     install_signal_handlers(node.stop)
 
     def on_frame(msg: DepthImage) -> None:
