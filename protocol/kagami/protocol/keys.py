@@ -62,7 +62,7 @@ PRINCIPALS: tuple[Principal, ...] = (
     Principal("console", "the operator console"),
     Principal("operator", "the operator's terminal tools: `kagami say`, `status`, `echo`, `sim push`",
               reads_all=True),
-    Principal("recorder", "`kagami record`, `kagami replay` and `kagami depth record`", ids=("replay", "depth-record"),
+    Principal("recorder", "`kagami record`, `kagami replay` and `kagami depth record`", ids=("replay",),
               reads_all=True),
     Principal("camera", "a depth camera: `kagami depth sim`, `play`, `realsense`",
               ids=("depth-sim", "depth-play", "depth-realsense")),
