@@ -1,5 +1,9 @@
 """The console in a real browser (Debian chromium driven by Playwright, never a downloaded one).
 
+The console runs with its login token (``--auth token``; the page is opened with the printed URL).
+The first browser takes control and operates; a second browser watches: its Resume is refused,
+its e-stop goes through; every command is on ``console/audit``.
+
 Starts the console and the speech service on the test bus. The servo is stood in for (a real
 servo needs a simulator or robot behind it): the test publishes ServoStatus (tracking, then estop
 once the console's ServoCommand arrives), as the servo's contract says. The test's JointState moves the left elbow so the page shows a live robot.
@@ -14,14 +18,16 @@ from pathlib import Path
 
 import pytest
 
-from kagami.protocol import (BodyKeypoints, ExternalWrench, HandCommand, JointState, LoopStats, ServoCommand,
-                             ServoStatus, SourceControl)
+import numpy as np
+
+from kagami.protocol import (HUMAN_KEYPOINTS, AuditEntry, BodyKeypoints, DepthImage, ExternalWrench, HandCommand,
+                             JointState, LoopStats, ServoCommand, ServoStatus, SourceControl)
 
 CHROMIUM = Path("/usr/bin/chromium")
 HEADLESS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 JOINTS = ["arm_left_1_joint", "arm_left_2_joint", "arm_left_4_joint", "arm_right_4_joint", "head_1_joint"]
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(480)
 
 
 class StandInServo:
@@ -90,6 +96,9 @@ def operate(browser, url: str, servo: StandInServo, artifacts_dir: Path, pages: 
     page.goto(url)
     page.locator('#mode-badge[data-mode="tracking"]').wait_for(timeout=60_000)
     print(f"page ready in {time.monotonic() - t0:.1f} s")
+    page.locator('#control[data-holder=""]').wait_for(timeout=20_000)  # nobody in control at start
+    page.get_by_role("button", name="Take control").click()
+    page.locator('#control[data-holder^="browser"]').wait_for(timeout=20_000)
     send_command(page, "open left hand")
     parsed = page.locator('.history-entry[data-status="parsed"]')
     parsed.wait_for(timeout=20_000)
@@ -140,15 +149,63 @@ def robot_controls(page, bus_out: dict) -> None:
     assert push.body == "arm_left_7_link" and push.force == [-40.0, 0.0, 0.0] and push.duration_s == 0.5
 
 
-def second_browser(browser, url: str, first, pages: list) -> None:
-    """Another browser (its own chromium process) watching at the same time sees the same state."""
+def depth_frames(bus, stop: threading.Event) -> None:
+    """A depth camera at 15 Hz (a box person at 2.5 m before a wall at 4 m) and the keypoints
+    detected in each frame (header.origin = the frame's header), as camera and detector publish them."""
+    cam = bus.publisher("sensor/depth", DepthImage)
+    det = bus.publisher("perception/depth/keypoints", BodyKeypoints)
+    depth = np.full((240, 320), 4.0, np.float32)
+    depth[60:220, 130:190] = 2.5
+    fx = fy = 260.0
+    cx, cy = 159.5, 119.5
+    pts = [[(u - cx) * 2.5 / fx, (v - cy) * 2.5 / fy, 2.5] for u, v in
+           [(160, 70), (160, 95), (185, 100), (135, 100), (195, 140), (125, 140), (200, 175), (120, 175), (160, 160)]]
+    while not stop.wait(1 / 15):
+        img = DepthImage.from_array(cam.header(), depth, fx=fx, fy=fy, cx=cx, cy=cy)
+        cam.put(img)
+        det.put(BodyKeypoints(header=det.header(img.header.trace()), names=list(HUMAN_KEYPOINTS), points=pts,
+                              confidence=[1.0] * 9, frame="depth_camera"))
+
+
+def depth_view(page, bus, artifacts_dir: Path) -> None:
+    """Depth tab: 'no depth camera' until frames come, then the picture with its keypoints, and
+    'no depth camera' again once they stop."""
+    page.get_by_role("tab", name="Depth").click()
+    page.locator('.depth-note[data-depth="none"]').wait_for(timeout=20_000)
+    stop = threading.Event()
+    feeder = threading.Thread(target=depth_frames, args=(bus, stop), daemon=True)
+    feeder.start()
+    try:
+        live = page.locator('.depth-note[data-depth="live"]')
+        live.wait_for(timeout=30_000)
+        page.get_by_text("9/9 keypoints").wait_for(timeout=30_000)
+        page.locator("img").first.wait_for(timeout=10_000)
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(artifacts_dir / "console-depth.png"))
+    finally:
+        stop.set()
+        feeder.join(5)
+    page.locator('.depth-note[data-depth="none"]').wait_for(timeout=20_000)
+
+
+def second_browser(browser, url: str, first, pages: list, servo: StandInServo) -> None:
+    """Another browser (its own chromium process) watching at the same time sees the same state and
+    who is in control; it cannot resume (refused), but its e-stop goes through."""
     page = browser.new_page(viewport={"width": 800, "height": 600})
     pages.append(page)
     page.goto(url)
     page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=60_000)
     page.locator('.history-entry[data-status="rejected"]').wait_for(timeout=20_000)
     page.locator('.history-entry[data-status="parsed"]').wait_for(timeout=20_000)
+    page.locator('#control[data-holder^="browser"]').wait_for(timeout=20_000)
     assert first.locator('#mode-badge[data-mode="estop"]').count() == 1  # the first is still there
+    before = len(servo.commands.messages)
+    page.get_by_role("button", name="Resume").click()
+    page.locator(".note", has_text="refused:").first.wait_for(state="attached", timeout=60_000)
+    page.get_by_role("button", name="EMERGENCY STOP").click()
+    servo.commands.wait_for(lambda _: len(servo.commands.messages) > before, timeout=60)
+    time.sleep(0.5)
+    assert [c.action for c in servo.commands.messages[before:]] == ["estop"], "the watcher's resume went out"
 
 
 def test_console_in_browser(bus, start_console, start_service, artifacts_dir) -> None:
@@ -156,7 +213,8 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
         pytest.skip("Debian chromium not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
     t_start = time.monotonic()
-    console, url = start_console()
+    console, url = start_console("--auth", "token")
+    assert "?token=" in url
     print(f"console up in {time.monotonic() - t_start:.1f} s", flush=True)
     speech = start_service("speech")
     print(f"speech service ready at {time.monotonic() - t_start:.1f} s", flush=True)
@@ -164,6 +222,7 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
     bus_out = {"hands": bus.collect("hands/command", HandCommand),
                "source": bus.collect("perception/control", SourceControl),
                "wrench": bus.collect("sim/wrench", ExternalWrench)}
+    audit = bus.collect("console/audit", AuditEntry)
     stop = threading.Event()
     mover = threading.Thread(target=robot_motion, args=(bus, stop), daemon=True)
     mover.start()
@@ -176,9 +235,11 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
                 operate(browser, url, servo, artifacts_dir, pages)
                 robot_controls(pages[0], bus_out)
                 print(f"robot controls done at {time.monotonic() - t_start:.1f} s", flush=True)
+                depth_view(pages[0], bus, artifacts_dir)
+                print(f"depth view done at {time.monotonic() - t_start:.1f} s", flush=True)
                 # two browser processes: pages of one chromium share its software GPU and starve
                 other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
-                second_browser(other, url, pages[0], pages)
+                second_browser(other, url, pages[0], pages, servo)
                 print(f"second browser done at {time.monotonic() - t_start:.1f} s", flush=True)
             except Exception:
                 for i, pg in enumerate(pages):  # what the browser showed when it failed
@@ -199,3 +260,7 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
     assert console.proc.poll() is None, console.output()
     out = console.output()
     assert "Traceback" not in out, out
+    entries = [(e.command, e.outcome) for e in audit.messages]
+    assert ("take control", "control") in entries and ("servo estop", "done") in entries, entries
+    assert ("servo resume", "refused") in entries, entries
+    assert any(e.operator != "-" and e.command == "say" and e.outcome == "done" for e in audit.messages), entries

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kagami.protocol import HandCommandSpec, NudgeSpec
+from kagami.protocol import HandCommandSpec, NudgeSpec, ServiceHealth
 from support.dockerstack import Stack, base_image, compose_command, require_engine
 from support.harness import REPO_ROOT, TestBus, shared_data
 
@@ -98,6 +98,7 @@ def run_experiment(op: Teleop, kin: Kinematics) -> dict[str, float]:
     t_tracking = time.monotonic_ns()
     before = op.settle(t_tracking)
     out["settle_s"] = before.waited_s
+    out.update({f"settled_{side}_{axis}_m": float(v) for side in HANDS for axis, v in zip("xyz", before.state[side])})
 
     # 3. "move right hand forward 5 cm": +5 cm along the robot base frame's x, the rest holds.
     cmd = op.say("move right hand forward 5 cm")
@@ -166,6 +167,43 @@ def test_teleop_local(bus, start_service, inputs, kin):
         p.wait_alive(90)
     measured = run_experiment(op, kin)
     print("\nEXPERIMENT1 local", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+    SETTLED_BVH.update({s: np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) for s in HANDS})
+
+
+SETTLED_BVH: dict[str, np.ndarray] = {}
+"""The settled hands (before the nudge) of the BVH-direct run, for the depth run's comparison."""
+DEPTH_NOISE = "none"
+"""The simulated depth camera's noise in the depth-path experiment (see the test)."""
+
+
+def test_teleop_local_depth(bus, start_service, inputs, kin):
+    """Experiment 1 with the body through the depth path: the clip seen by the simulated ToF camera,
+    detected (Section III), then sync, retarget, servo, sim. After ``test_teleop_local`` in the same
+    session it also prints the settled hands' distance from that BVH-direct run's."""
+    clips = inputs["clips"]
+    procs = [start_service("sim", wait=False), start_service("servo", *SERVO, wait=False),
+             start_service("retarget", wait=False), start_service("sync", wait=False),
+             start_service("speech", wait=False)]
+    # a noise-free camera: with the default ToF noise the detections of the still pose jitter by a pixel
+    # (1.1 cm at 2.5 m) and jump (the right shoulder 13-17 cm inward in 5 of 40 frames), and the robot's
+    # hands never settle to 3 mm (measured: 31 mm spread over 1 s); tests/e2e/README.md
+    perception = start_service("perception", *perception_args(str(inputs["clip"]), str(clips),
+                                                              str(clips / VIDEO_NAME), body="depth:sim"),
+                               "--depth-noise", DEPTH_NOISE, wait=False)
+    op = Teleop(bus, kin)
+    depth_health = bus.collect("health/perception", ServiceHealth)
+    for p in [*procs, perception]:
+        p.wait_alive(90)
+    try:
+        measured = run_experiment(op, kin)
+    except AssertionError as exc:
+        last = depth_health.messages[-1] if depth_health.messages else "no health/perception"
+        raise AssertionError(f"{exc}\nperception said: {last}") from None
+    print("\nEXPERIMENT1 depth", " ".join(f"{k}={v:.3f}" for k, v in measured.items()))
+    if SETTLED_BVH:  # test_teleop_local ran before in this session: the BVH-direct run of the same experiment
+        err = {s: float(np.linalg.norm(np.array([measured[f"settled_{s}_{a}_m"] for a in "xyz"]) - SETTLED_BVH[s]))
+               for s in HANDS}
+        print("EXPERIMENT1 depth-vs-bvh", " ".join(f"{s}_hand_err_mm={v * 1e3:.1f}" for s, v in err.items()))
 
 
 SERVICES = ("perception", "speech", "sync", "retarget", "servo", "sim", "console")
@@ -205,7 +243,7 @@ def test_teleop_compose(inputs, kin):
         t = time.monotonic()
         stack.run("up", "-d", timeout=900)
         stack.wait_router()
-        bus = TestBus(router=stack.router)
+        bus = TestBus(router=stack.router, credentials=stack.credentials)
         try:
             op = Teleop(bus, kin)
             for service in SERVICES:

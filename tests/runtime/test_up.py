@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from kagami.cli.up import Child, Supervisor, service_command
+from kagami.cli.up import Child, Supervisor, service_command, stack_children
 from support.harness import free_port
 
 
@@ -44,6 +44,14 @@ def test_service_command_is_an_isolated_mesh() -> None:
     assert "tcp/127.0.0.1:20002" not in connect and "tcp/127.0.0.1:20000" in connect
 
 
+def test_body_spec_goes_to_perception_only() -> None:
+    children = stack_children(["perception", "sync"], 20000, ["--robot", "g1"], body="depth:sim:synthetic:wave")
+    perception, sync = (c.cmd for c in children)
+    assert perception[perception.index("--body") + 1] == "depth:sim:synthetic:wave"
+    assert perception[perception.index("--robot") + 1] == "g1" and "--body" not in sync
+    assert "--body" not in stack_children(["perception"], 20000, [])[0].cmd
+
+
 def test_up_stops_cleanly_on_sigint() -> None:
     base = free_port() // 10 * 10 % 50000 + 10000
     proc = subprocess.Popen([sys.executable, "-m", "kagami.cli", "up", "--base-port", str(base)],
@@ -59,6 +67,7 @@ def test_up_stops_cleanly_on_sigint() -> None:
     assert proc.returncode == 0, out
     assert "stopped" in out
     assert "Traceback" not in out
+    assert "embedded loopback stack is OPEN: no authentication" in out, "kagami up must say it is open"
 
 
 def test_children_die_with_a_killed_supervisor() -> None:

@@ -20,9 +20,11 @@ camera. This module finds it, with no learned model and no background image:
    removes flying pixels towards the background and anything touching the person in the image
    but well behind them.
 
-No background model is kept (the room is removed by the range gate and the floor plane); a
-static-background model would help with furniture at the person's distance and is left for a
-live-camera source.
+5. **Background model** (optional, :mod:`.background`): given the empty scene's depth per pixel,
+   pixels less than ``background_margin_m`` nearer than it are dropped with the range gate (before
+   step 4 labels the components), so furniture at the person's distance (a chair touching them in the image) is not
+   part of the silhouette. Without one, such furniture stays (the range gate and the floor plane
+   remove only the room behind the person and the floor).
 
 Pure numpy + OpenCV; no Zenoh.
 """
@@ -57,6 +59,8 @@ class SegmentConfig:
     max_height_m: float = 2.6
     ahead_m: float = 1.2
     behind_m: float = 0.45
+    background_margin_m: float = 0.10
+    """With a background model: pixels less than this nearer than the empty scene are background."""
 
 
 @dataclass(frozen=True)
@@ -81,39 +85,55 @@ def clean_depth(depth: np.ndarray) -> np.ndarray:
     return cv2.medianBlur(d, 3)
 
 
+def foreground(depth: np.ndarray, background: np.ndarray | None, margin_m: float) -> np.ndarray:
+    """Pixels with a return that are ``margin_m`` nearer than ``background`` (or where it is 0 or
+    not finite: unknown); every pixel with a return when there is no background model."""
+    has = depth > 0
+    if background is None:
+        return has
+    if background.shape != depth.shape:
+        raise ValueError(f"background is {background.shape[1]}x{background.shape[0]}, "
+                         f"the frame {depth.shape[1]}x{depth.shape[0]}")
+    return has & (~(background > 0) | (depth < background - margin_m))  # NaN counts as unknown
+
+
 def floor_mask(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig) -> np.ndarray:
-    """Pixels less than ``floor_clear_m`` above the fitted floor plane (all False when none is found)."""
+    """Pixels less than ``floor_clear_m`` above the fitted floor plane (all False when none is found).
+
+    RANSAC with every hypothesis at once: ``floor_iterations`` seeded triplets of the sparse grid
+    give plane normals ``n`` (pointing up); those within ``floor_max_tilt_deg`` of up are counted
+    against all samples in one matrix product and the best is kept. A pixel's height above the
+    plane ``n·p + d`` with ``p = z (x̂, ŷ, 1)`` is ``z (n_x x̂ + n_y ŷ + n_z) + d``, ``x̂ = (u - cx)/fx``,
+    ``ŷ = (v - cy)/fy``: a row term plus a column term, no point cloud is built."""
     h, w = depth.shape
     top = int(h * (1.0 - cfg.floor_rows))
     vs, us = np.mgrid[top:h:3, 0:w:4]
     z = depth[vs, us]
     ok = z > 0
+    none = np.zeros_like(depth, dtype=bool)
     if ok.sum() < 30:
-        return np.zeros_like(depth, dtype=bool)
+        return none
     pts = intr.back_project(us[ok], vs[ok], z[ok])
     rng = np.random.default_rng(0)
-    up = np.array([0.0, -1.0, 0.0])
-    cos_tilt = math.cos(math.radians(cfg.floor_max_tilt_deg))
-    best_n, best_d, best_count = None, 0.0, 0
-    for _ in range(cfg.floor_iterations):
-        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-9:
-            continue
-        n = n / norm
-        if n @ up < 0:
-            n = -n
-        if n @ up < cos_tilt:
-            continue
-        d = -float(n @ a)
-        count = int((np.abs(pts @ n + d) < cfg.floor_inlier_m).sum())
-        if count > best_count:
-            best_n, best_d, best_count = n, d, count
-    if best_n is None or best_count < cfg.floor_min_inliers * len(pts):
-        return np.zeros_like(depth, dtype=bool)
-    cloud = intr.point_cloud(depth)
-    height = cloud @ best_n + best_d
+    tri = pts[rng.integers(0, len(pts), size=(cfg.floor_iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    good = norm > 1e-9
+    n = n[good] / norm[good, None]
+    n *= np.where(n[:, 1] > 0, -1.0, 1.0)[:, None]  # up is -y in the optical frame
+    up_ok = -n[:, 1] >= math.cos(math.radians(cfg.floor_max_tilt_deg))
+    n, a = n[up_ok], tri[good][up_ok, 0]
+    if len(n) == 0:
+        return none
+    d = -np.einsum("ij,ij->i", n, a)
+    counts = (np.abs(pts @ n.T + d) < cfg.floor_inlier_m).sum(axis=0)
+    best = int(np.argmax(counts))
+    if counts[best] < cfg.floor_min_inliers * len(pts):
+        return none
+    nb, db = n[best], float(d[best])
+    col = (nb[0] * (np.arange(w) - intr.cx) / intr.fx).astype(np.float32)
+    row = (nb[1] * (np.arange(h) - intr.cy) / intr.fy + nb[2]).astype(np.float32)
+    height = depth * (row[:, None] + col[None, :]) + np.float32(db)
     return (depth > 0) & (height < cfg.floor_clear_m)
 
 
@@ -138,8 +158,10 @@ def pick_component(mask: np.ndarray, depth: np.ndarray, fx: float, cfg: SegmentC
     return None
 
 
-def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = SegmentConfig()) -> Segmentation:
-    """The demonstrator's silhouette in ``depth`` (H, W z-depth, metres; see the module rules)."""
+def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = SegmentConfig(),
+                   background: np.ndarray | None = None) -> Segmentation:
+    """The demonstrator's silhouette in ``depth`` (H, W z-depth, metres; see the module rules);
+    ``background`` (H, W metres, 0 = unknown; :mod:`.background`) removes the empty scene first."""
     d = np.asarray(depth)
     empty = np.zeros(d.shape[:2] if d.ndim >= 2 else (0, 0), dtype=bool)
     if d.ndim != 2 or d.size == 0:
@@ -150,7 +172,12 @@ def segment_person(depth: np.ndarray, intr: Intrinsics, cfg: SegmentConfig = Seg
     clean = clean_depth(d)
     if not (clean > 0).any():
         return Segmentation(empty, clean, 0.0, "no depth returns in the frame")
+    if background is not None and background.shape != clean.shape:
+        return Segmentation(empty, clean, 0.0, f"background model is {background.shape[1]}x{background.shape[0]}, "
+                                               f"the frame {clean.shape[1]}x{clean.shape[0]}")
     gated = (clean >= cfg.near_m) & (clean <= cfg.far_m) & ~floor_mask(clean, intr, cfg)
+    if background is not None:
+        gated &= foreground(clean, background, cfg.background_margin_m)
     gated = cv2.morphologyEx(gated.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
     comp = pick_component(gated, clean, intr.fx, cfg)
     if comp is None:

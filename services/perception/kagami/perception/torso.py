@@ -8,15 +8,22 @@ point, head point) are identified". Here, on the demonstrator's silhouette ``M``
 * **Blobs.** ``M`` is opened with a disc of ``open_radius_m``: limbs, hands and the neck (all
   thinner than the disc) vanish, the torso (with the upper legs) and the head stay. The torso blob
   is the largest piece with every piece of at least a quarter its size (a narrow waist parts chest
-  and pelvis); the head blob is the smaller piece above it nearest its centre column (if the
-  head merged with the torso, the blob's top ``head_fallback_m`` is taken, with low confidence).
+  and pelvis); the head blob is the topmost of the smaller pieces above it near its centre column,
+  and pieces between the head and the torso are the chest (a narrow waist parted it from the
+  pelvis, which is then the largest piece) and join the torso (if the head merged with the torso,
+  the blob's top ``head_fallback_m`` is taken, with low confidence).
 * **Shoulder line.** From the head blob's bottom, rows of ``M`` are scanned downwards following the
-  run of pixels through the neck; the first row whose run is at least ``shoulder_min_width_m``
-  wide is the top of the shoulders. The shoulder joints lie ``girdle_r_m`` below it and
-  ``girdle_r_m`` inside the run's ends (the shoulder is a rounded cap over the joint). An arm held
-  out sideways makes its side's run too long (over ``max_shoulder_half_m``): that side mirrors
-  the other about the neck column; with both arms out the prior ``prior_shoulder_half_m`` is used.
-* **Neck** = the shoulder line's midpoint on the neck column. **Waist** (the pelvis centre):
+  run of pixels through the neck (its centre, while the run is at most ``neck_max_m`` wide); the
+  first row whose run reaches ``shoulder_min_half_m`` on *both* sides of the neck's centre is the
+  top of the shoulders (an upper arm raised beside the head widens one side only). The shoulder
+  joints lie ``girdle_r_m`` below it and ``girdle_r_m`` inside the run's ends (the shoulder is a
+  rounded cap over the joint). An arm held out sideways makes its side's run too long (over
+  ``max_shoulder_half_m``), and an arm raised or held against the body makes it longer than the
+  other (by over ``shoulder_asym_m``): that side mirrors the other about the midline (shoulders
+  are symmetric); with both arms out the prior ``prior_shoulder_half_m`` is used.
+* **Midline**: the torso blob's median column over ``chest_m`` below the shoulder line (the chest
+  is symmetric, the neck's run is not when an arm is raised beside the head).
+* **Neck** = the shoulder line's midpoint on the midline. **Waist** (the pelvis centre):
   ``crotch_to_waist_m`` above the crotch (the top of the gap between the legs on the midline)
   when that is within ``waist_below_shoulder_m`` of the shoulder line; else (legs merged in the
   image, no crotch) the prior ``prior_waist_below_m`` below the shoulders, with low confidence.
@@ -44,12 +51,18 @@ class TorsoConfig:
 
     open_radius_m: float = 0.075
     head_fallback_m: float = 0.20
-    shoulder_min_width_m: float = 0.25
+    shoulder_min_half_m: float = 0.11
     shoulder_scan_m: float = 0.40
+    neck_max_m: float = 0.16
     girdle_r_m: float = 0.055
     min_shoulder_half_m: float = 0.08
     max_shoulder_half_m: float = 0.26
     prior_shoulder_half_m: float = 0.19
+    shoulder_asym_m: float = 0.03
+    """Shoulders are symmetric about the midline: when the two half widths differ by more than
+    this, the longer side carries an arm (raised, or held against the body) and takes the shorter."""
+    chest_m: float = 0.25
+    """The midline is the torso blob's median column over this far below the shoulder line."""
     crotch_to_waist_m: float = 0.17
     waist_below_shoulder_m: tuple[float, float] = (0.30, 0.58)
     prior_waist_below_m: float = 0.42
@@ -83,6 +96,8 @@ class Torso:
     core: np.ndarray
     torso_z: float
     scale: float
+    head_top_v: float = 0.0
+    """Image row of the top of the head (the head blob's, else the torso blob's; rows above it hold only raised arms)."""
 
 
 def disc(radius_px: int) -> np.ndarray:
@@ -132,16 +147,17 @@ def blobs(mask: np.ndarray, radius_px: int, big_fraction: float = 0.25) -> tuple
     top = min(int(stats[k, cv2.CC_STAT_TOP]) for k in big)
     cu = float(np.nonzero(torso)[1].mean())
     min_area = 0.5 * np.pi * radius_px ** 2
-    best, best_du = None, np.inf
-    for j in range(1, n):
-        if j in big or stats[j, cv2.CC_STAT_AREA] < min_area:
-            continue
-        bottom = stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT]
-        du = abs(cents[j][0] - cu)
-        if bottom <= top + 2 * radius_px and cents[j][1] < top and du < 4 * radius_px and du < best_du:
-            best, best_du = j, du
-    head = labels == best if best is not None else None
-    return torso, head, opened.astype(bool)
+    above = [j for j in range(1, n) if j not in big and stats[j, cv2.CC_STAT_AREA] >= min_area
+             and stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT] <= top + 2 * radius_px
+             and cents[j][1] < top and abs(cents[j][0] - cu) < 4 * radius_px]
+    if not above:
+        return torso, None, opened.astype(bool)
+    best = min(above, key=lambda j: int(stats[j, cv2.CC_STAT_TOP]))  # the head is on top
+    head_bottom = stats[best, cv2.CC_STAT_TOP] + stats[best, cv2.CC_STAT_HEIGHT]
+    chest = [j for j in above if j != best and stats[j, cv2.CC_STAT_TOP] >= head_bottom - radius_px]
+    if chest:  # a narrow waist parted the chest from the pelvis: the chest is torso too
+        torso = np.isin(labels, big + chest)
+    return torso, labels == best, opened.astype(bool)
 
 
 def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrinsics,
@@ -157,11 +173,11 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
     if head is not None:
         hv, hu = np.nonzero(head)
         head_uv = (float(hu.mean()), float(hv.mean()))
-        head_conf, scan_from = 0.9, int(hv.max())
+        head_conf, scan_from, head_top = 0.9, int(hv.max()), float(hv.min())
     else:
         band = vs <= top + cfg.head_fallback_m * s
         head_uv = (float(us[band].mean()), float(vs[band].mean()))
-        head_conf, scan_from = 0.3, top
+        head_conf, scan_from, head_top = 0.3, top, float(top)
     col = int(round(head_uv[0]))
     slack = max(int(0.05 * s), 2)
     midline = float(col)
@@ -170,16 +186,18 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
         run = run_through(mask[v], col, slack)
         if run is None:
             continue
-        if run[1] - run[0] + 1 >= cfg.shoulder_min_width_m * s:
-            shoulder_top = v
+        if min(midline - run[0], run[1] - midline) + 0.5 >= cfg.shoulder_min_half_m * s:
+            shoulder_top = v  # wide on both sides (an arm raised beside the head widens one only)
             break
-        midline = 0.5 * (run[0] + run[1])
-        col = int(round(midline))
+        if run[1] - run[0] + 1 <= cfg.neck_max_m * s:  # follow the neck, not a neck joined to an arm
+            midline = 0.5 * (run[0] + run[1])
+            col = int(round(midline))
     if shoulder_top is None:
         shoulder_top, shoulder_found = top, False
     else:
         shoulder_found = True
     v_s = min(shoulder_top + cfg.girdle_r_m * s, mask.shape[0] - 1)
+    midline = chest_midline(torso, v_s, s, cfg, midline)
     run = run_through(mask[int(round(v_s))], int(round(midline)), slack)
     halves, confs = shoulder_halves(run, midline, s, cfg)
     if not shoulder_found:
@@ -197,7 +215,17 @@ def fit_torso(mask: np.ndarray, depth: np.ndarray, median_m: float, intr: Intrin
         shoulders=(lift(*shoulder_px[0], cfg.shoulder_depth_m), lift(*shoulder_px[1], cfg.shoulder_depth_m)),
         waist=lift(midline, waist_v, cfg.waist_depth_m),
         head_conf=head_conf, neck_conf=0.8 if shoulder_found else 0.3, shoulder_conf=confs, waist_conf=waist_conf,
-        shoulder_px=shoulder_px, midline_u=midline, core=opened, torso_z=torso_z, scale=s)
+        shoulder_px=shoulder_px, midline_u=midline, core=opened, torso_z=torso_z, scale=s,
+        head_top_v=head_top)
+
+
+def chest_midline(torso: np.ndarray, v_s: float, s: float, cfg: TorsoConfig, fallback: float) -> float:
+    """The body's midline column: the median column of the torso blob over ``chest_m`` below the
+    shoulder row (an arm raised beside the head widens the neck's run, never the chest); the
+    neck's midline when the blob has no pixels there."""
+    v0 = int(round(v_s))
+    cols = np.nonzero(torso[v0:v0 + max(int(cfg.chest_m * s), 1)])[1]
+    return float(np.median(cols)) if cols.size else fallback
 
 
 def shoulder_halves(run: tuple[int, int] | None, midline: float, s: float,
@@ -210,6 +238,10 @@ def shoulder_halves(run: tuple[int, int] | None, midline: float, s: float,
     ext = ((midline - run[0] + 0.5) / s - cfg.girdle_r_m, (run[1] - midline + 0.5) / s - cfg.girdle_r_m)
     ok = [cfg.min_shoulder_half_m <= e <= cfg.max_shoulder_half_m for e in ext]
     if ok[0] and ok[1]:
+        if ext[0] > ext[1] + cfg.shoulder_asym_m:
+            return (ext[1], ext[1]), (0.7, 0.9)
+        if ext[1] > ext[0] + cfg.shoulder_asym_m:
+            return (ext[0], ext[0]), (0.9, 0.7)
         return ext, (0.9, 0.9)
     if ok[0]:
         return (ext[0], ext[0]), (0.9, 0.6)

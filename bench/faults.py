@@ -1,0 +1,363 @@
+"""Faults and the safety path, measured (issue 18): e-stop latency under load, e-stop kept across a
+servo SIGKILL and restart, the servo's reaction to SIGKILL/SIGSTOP of its upstream and of the robot,
+recovery, command steps, and fuzzing of the servo's inputs.
+
+Real processes on an isolated Zenoh bus: the sim, the servo and an upstream reference source
+(``tests/servo/ref_source.py``, a stand-in retarget process publishing 200 Hz references).
+
+* ``estop_ms``: an e-stop published by this process (normal priority) → the servo's ServoStatus
+  saying ``estop`` received here, while ``--busy`` CPU busy loops load the machine
+  (``estop_servo_ms``: the same up to the status' own stamp, without this process's own delivery
+  delay); ``estop_button_ms``: published by an e-stop button process started real-time (as a
+  button's process should be; ``tests/support/estop_button.py``) → the status' stamp, which
+  measures the servo's safety path without the loaded sender's own scheduling; ``--trials`` in all.
+* ``estop_lost``: e-stop, SIGKILL of the servo, restart: the new servo must report ``estop`` and
+  command one posture (``--kills`` times).
+* ``hold_ms``: SIGKILL or SIGSTOP of the upstream → the first command of the run that tracks the
+  last reference only (header origins): the servo holds it from there.
+* ``halt_ms``: SIGKILL or SIGSTOP of the upstream → the servo's status ``halted`` (its stamp);
+  ``recover_s``: the upstream back (restarted or SIGCONT) → tracking again, the operator's resume
+  included. ``sim_halt_ms``: SIGSTOP of the sim → halted on the stale robot state.
+* ``cmd_jump_rad_max``: the largest per-tick step of every robot/command over the whole run.
+* ``fuzz_msgs``: malformed payloads sent to the servo's four input keys (``support.fuzz``);
+  ``crashes``: services that exited; ``fuzz_uncounted``: refused payloads missing from the servo's
+  ``decode_errors`` counters.
+* ``partition_halt_ms`` and ``unauthorized_accepted`` are not measured here: ``na``.
+
+    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--full]
+
+``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
+``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
+cmd_jump_rad_max=... partition_halt_ms=na fuzz_msgs=... crashes=... unauthorized_accepted=na``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import msgspec
+import numpy as np
+
+from kagami.protocol import BY_NAME, JointCommand, JointReference, ServiceHealth, ServoCommand, ServoStatus
+from kagami.protocol.examples import example
+
+TESTS = Path(__file__).resolve().parents[1] / "tests"
+sys.path.insert(0, str(TESTS))  # the test support package
+from support.commands import max_step  # noqa: E402
+from support.fuzz import must_fail, payloads  # noqa: E402
+from support.harness import Collector, ServiceProcess, TestBus  # noqa: E402
+
+SERVO = ("--state-timeout-s", "0.5", "--ref-timeout-s", "0.1")
+FUZZ_KEYS = {"retarget/reference": "JointReference", "robot/state": "JointState", "hands/command": "HandCommand",
+             "servo/command": "ServoCommand"}
+"""The servo's input keys and their message types."""
+
+
+class Button:
+    """The operator's e-stop button, its own process (``tests/support/estop_button.py``), started
+    under SCHED_FIFO where permitted (``realtime``) as an e-stop button's process should be."""
+
+    def __init__(self, bus: TestBus, *, realtime: bool) -> None:
+        def favour() -> None:
+            if realtime:
+                try:
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
+                except (PermissionError, AttributeError, OSError):
+                    pass
+        self.proc = subprocess.Popen([sys.executable, str(TESTS / "support" / "estop_button.py"), *bus.client_args()],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True, preexec_fn=favour, start_new_session=True)
+        assert self.proc.stdout is not None
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("e-stop button found no servo")
+
+    def press(self, action: str) -> int:
+        """Publish ``action``; the button's monotonic clock just before its put, ns."""
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(action + "\n")
+        self.proc.stdin.flush()
+        return int(self.proc.stdout.readline().split()[2])
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(5)
+
+
+class Upstream:
+    """The stand-in retarget process (a real process publishing references)."""
+
+    def __init__(self, bus: TestBus) -> None:
+        self.bus = bus
+        self.proc: subprocess.Popen | None = None
+        self.start()
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen([sys.executable, str(TESTS / "servo" / "ref_source.py"), *self.bus.client_args()],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+    def signal(self, sig: int) -> None:
+        assert self.proc is not None
+        self.proc.send_signal(sig)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+def hold_start(commands: list[JointCommand], halt_ns: int) -> int | None:
+    """When the servo began holding the last reference: the stamp of the first command of the final
+    run of commands (before the halt) that all track one and the same reference (header origin)."""
+    before = [c for c in commands if c.header.stamp_ns < halt_ns and c.header.origin is not None]
+    if not before:
+        return None
+    last = before[-1].header.origin
+    i = len(before) - 1
+    while i > 0 and before[i - 1].header.origin == last:
+        i -= 1
+    return before[i].header.stamp_ns if i < len(before) - 1 else None
+
+
+def p99(values: list[float]) -> float:
+    return float(np.percentile(values, 99)) if values else float("nan")
+
+
+class Bench:
+    def __init__(self, bus: TestBus) -> None:
+        self.bus = bus
+        self.status: Collector[ServoStatus] = bus.collect("servo/status", ServoStatus)
+        self.commands: Collector[JointCommand] = bus.collect("robot/command", JointCommand)
+        self.health: Collector[ServiceHealth] = bus.collect("health/servo", ServiceHealth)
+        self.pub = bus.publisher("servo/command", ServoCommand)
+        self.references: Collector[JointReference] = bus.collect("retarget/reference", JointReference)
+        self.cmd_log: Collector[JointCommand] = bus.collect("robot/command", JointCommand)
+        self.holds: list[float] = []
+        self.kills = 0
+        self.steps: dict[str, float] = {}
+        self.reasons: list[str] = []
+
+    def send(self, action: str) -> int:
+        t0 = time.monotonic_ns()
+        self.pub.put(ServoCommand(header=self.pub.header(), action=action, reason="bench"))
+        return t0
+
+    def tracking(self, timeout: float = 30.0) -> None:
+        """Resume until tracking (an e-stop needs a reset first)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            last = self.status.messages[-1] if self.status.messages else None
+            if last is not None and last.mode == "tracking":
+                return
+            if last is not None and last.mode == "estop":
+                self.send("reset")
+            self.send("resume")
+            try:
+                self.status.wait_for(lambda m: m.mode == "tracking", 2.0)
+            except TimeoutError:
+                continue
+        raise TimeoutError("servo not tracking")
+
+    def take_steps(self, phase: str) -> None:
+        """The largest per-tick command step of the commands collected since the last call."""
+        cmds = list(self.commands.messages)
+        self.commands.clear()
+        self.steps[phase] = max(self.steps.get(phase, 0.0), max_step(cmds))
+
+    def estop_trial(self, button: Button | None = None) -> tuple[float, float]:
+        """(ms until this process saw the status, ms until the status' own stamp), from the put."""
+        self.status.clear()
+        t0 = button.press("estop") if button is not None else self.send("estop")
+        m = self.status.wait_for(lambda m: m.mode == "estop", 30)
+        received = (time.monotonic_ns() - t0) / 1e6
+        return received, (m.header.stamp_ns - t0) / 1e6
+
+    def halt_after(self, sig_fn, back_fn, *, restarted: bool = False) -> tuple[float, float]:  # noqa: ANN001
+        """(halt_ms, recover_s) of one upstream fault: the halt's stamp after the signal; tracking
+        again after the service is back (SIGCONT; or, ``restarted``, its first reference)."""
+        self.status.clear()
+        self.cmd_log.clear()
+        t0 = time.monotonic_ns()
+        sig_fn()
+        m = self.status.wait_for(lambda m: m.mode == "halted", 30)
+        self.reasons.append(m.reason)
+        halt_ms = (m.header.stamp_ns - t0) / 1e6
+        hold = hold_start(list(self.cmd_log.messages), m.header.stamp_ns)
+        if hold is not None:
+            self.holds.append((hold - t0) / 1e6)
+        time.sleep(0.5)
+        self.references.clear()
+        t1 = time.monotonic_ns()
+        back_fn()
+        if restarted:
+            t1 = self.references.wait_for(lambda r: r.header.stamp_ns > t1, 60).header.stamp_ns
+        self.tracking(60)
+        return halt_ms, (time.monotonic_ns() - t1) / 1e9
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=12,
+                        help="loaded e-stop trials (half from this process, half from the button process)")
+    parser.add_argument("--busy", type=int, default=2, help="CPU busy loops during the e-stop trials")
+    parser.add_argument("--kills", type=int, default=1, help="e-stop + servo SIGKILL + restart cycles")
+    parser.add_argument("--fuzz-n", type=int, default=1000, help="malformed payloads per servo input key")
+    parser.add_argument("--no-rt-button", action="store_true",
+                        help="start the e-stop button process without real-time priority")
+    parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key")
+    args = parser.parse_args()
+    if args.full:
+        args.trials, args.kills, args.fuzz_n = max(args.trials, 40), max(args.kills, 3), max(args.fuzz_n, 10_000)
+
+    bus = TestBus()
+    procs: list[ServiceProcess] = []
+    upstream: Upstream | None = None
+    button: Button | None = None
+    busy: list[subprocess.Popen] = []
+    crashes = 0
+    try:
+        sim = ServiceProcess(bus, "sim").wait_alive(60)
+        servo = ServiceProcess(bus, "servo", SERVO).wait_alive(60)
+        procs += [sim, servo]
+        b = Bench(bus)
+        assert b.pub.wait_matched(30)
+        upstream = Upstream(bus)
+        button = Button(bus, realtime=not args.no_rt_button)
+        b.status.wait_for(lambda m: m.mode == "tracking", 60)
+        time.sleep(1.0)
+        b.take_steps("start")
+        time.sleep(3.0)
+        b.take_steps("tracking")
+
+        # 1. the e-stop under load
+        busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(args.busy)]
+        time.sleep(1.0)
+        received, at_servo, from_button = [], [], []
+        for i in range(args.trials):
+            # the same trial from this (normal priority) process and from the favoured button process
+            r, s = b.estop_trial(button if i % 2 else None)
+            if i % 2:
+                from_button.append(s)
+            else:
+                received.append(r)
+                at_servo.append(s)
+            b.take_steps("estop")
+            b.tracking()
+            time.sleep(0.3)
+            b.take_steps("resume")
+        for p in busy:
+            p.kill()
+            p.wait()
+        busy = []
+
+        # 2. the e-stop kept across a SIGKILL and restart of the servo
+        lost = 0
+        for _ in range(args.kills):
+            b.estop_trial()
+            servo.kill()
+            b.kills += 1
+            bus.wait_alive("servo", False, 30)
+            b.take_steps("estop")
+            b.status.clear()
+            procs.remove(servo)
+            servo = ServiceProcess(bus, "servo", SERVO).wait_alive(60)
+            procs.append(servo)
+            first = b.status.wait_for(lambda m: m.reason != "waiting for robot state", 60)
+            time.sleep(1.0)
+            new = list(b.commands.messages)
+            b.commands.clear()
+            pos = np.array([c.position for c in new]) if new else np.zeros((1, 1))
+            still = float(np.max(pos.max(axis=0) - pos.min(axis=0))) < 1e-9
+            lost += int(first.mode != "estop" or not still or any(m.mode != "estop" for m in b.status.messages))
+            b.tracking(30)
+            time.sleep(1.2)
+            b.take_steps("resume")
+
+        # 3. upstream and robot faults
+        halts, recovers = [], []
+        h, r = b.halt_after(lambda: upstream.signal(signal.SIGSTOP), lambda: upstream.signal(signal.SIGCONT))
+        halts.append(h)
+        recovers.append(r)
+        b.take_steps("upstream_stop")
+
+        def kill_upstream() -> None:
+            upstream.signal(signal.SIGKILL)
+            b.kills += 1
+
+        def restart_upstream() -> None:
+            upstream.proc.wait(5)
+            upstream.start()
+        h, r = b.halt_after(kill_upstream, restart_upstream, restarted=True)
+        halts.append(h)
+        recovers.append(r)
+        time.sleep(1.2)
+        b.take_steps("upstream_kill")
+        sim_halt, sim_recover = b.halt_after(lambda: sim.signal(signal.SIGSTOP), lambda: sim.signal(signal.SIGCONT))
+        time.sleep(1.2)
+        b.take_steps("sim_stop")
+
+        # 4. fuzzing the servo's inputs (tracking meanwhile: the stream goes on)
+        before = b.health.wait_for(lambda m: True, 10).counters
+        expected, sent = dict.fromkeys(FUZZ_KEYS, 0), 0
+        others = [example(ServiceHealth), example(ServoStatus)]
+        for k, mtype in FUZZ_KEYS.items():
+            base = example(BY_NAME[mtype])
+            if mtype == "ServoCommand":
+                base = msgspec.structs.replace(base, action="stop")
+            if mtype == "HandCommand":
+                base = msgspec.structs.replace(base, action="open")
+            for payload, enc, _kind in payloads(base, others, args.fuzz_n, seed=zlib.crc32(k.encode())):
+                expected[k] += must_fail(payload, type(base), enc)
+                bus.put_raw(k, payload, enc)
+                sent += 1
+
+        def counted(m: ServiceHealth) -> bool:
+            return all(m.counters.get(f"decode_errors:{k}", 0) - before.get(f"decode_errors:{k}", 0) >= expected[k]
+                       for k in FUZZ_KEYS)
+        try:
+            after = b.health.wait_for(counted, 120).counters
+        except TimeoutError:
+            after = b.health.messages[-1].counters
+        uncounted = sum(max(0, expected[k] - (after.get(f"decode_errors:{k}", 0) - before.get(f"decode_errors:{k}", 0)))
+                        for k in FUZZ_KEYS)
+        b.take_steps("fuzz")
+        crashes = sum(p.proc.poll() is not None for p in procs)
+        jump = max(b.steps.values())
+        print(f"e-stop from this process (normal priority): received p50 {np.median(received):.1f} max "
+              f"{max(received):.1f} ms; at the servo's stamp p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} ms")
+        print(f"e-stop from the button process (real-time: {not args.no_rt_button}): at the servo's stamp p50 "
+              f"{np.median(from_button):.1f} max {max(from_button):.1f} ms (busy loops: {args.busy})")
+        print(f"hold_ms (last reference held) upstream: {[round(x, 1) for x in b.holds[:2]]}; "
+              f"halt_ms upstream: {[round(x) for x in halts]}; recover_s: {[round(x, 2) for x in recovers]}; "
+              f"sim SIGSTOP halt {sim_halt:.0f} ms, recover {sim_recover:.2f} s; halt reasons {b.reasons}")
+        print("largest per-tick command step by phase, rad: " + ", ".join(f"{k} {v:.4f}" for k, v in b.steps.items()))
+        print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
+              f"servo estop_overrides={after.get('estop_overrides', 0)}")
+        print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
+              f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} estop_button_ms_p99_loaded={p99(from_button):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
+              f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
+              f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
+              f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "
+              f"unauthorized_accepted=na")
+        return 0
+    finally:
+        for p in busy:
+            p.kill()
+        if upstream is not None:
+            upstream.stop()
+        if button is not None:
+            button.close()
+        for p in procs:
+            p.stop()
+        bus.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
