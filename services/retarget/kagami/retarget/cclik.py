@@ -49,7 +49,7 @@ from kagami.robot.model import RobotModel
 from . import jacobian as jac
 from . import weights as wt
 from .collision import EMPTY, NearPairs, PairDistance, SelfCollision
-from .saturation import saturate_in_null_space
+from .saturation import damped_solve, saturate_in_null_space
 
 # x = a⁻¹ b for the symmetric positive definite J W⁻¹ Jᵀ + λ² I of Eq. 6 (never singular: λ > 0): numpy's
 # LAPACK gufunc directly (``np.linalg.solve`` wraps it in ~4 µs of checks and an ``errstate`` per call, a
@@ -71,6 +71,11 @@ BAND_TOLERANCE = 1e-12
 """rad: a joint this close to its limits band counts as at the limit (it cannot help a slide)."""
 MIN_GRADIENT_NORM2 = 1e-12
 """A violating pair's distance gradient with a squared norm below this gives no slide direction."""
+ITERATIONS = 3
+"""Most CCLIK iterations per control step (1: the paper's single step; see ``CCLIK._iterate``)."""
+ITERATION_TOLERANCE = 1e-3
+"""m (rad for orientation rows): a further iteration runs only while some row of the task is still
+this far (times its task weight) from what the step aimed at."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +147,7 @@ class CCLIK:
         self.data = self.model.createData()
         self.check_data = self.model.createData()
         self.pos_data = self.model.createData()
+        self.iter_data = self.model.createData()
         self.ik = robot.indices(self.profile.ik_joints)
         self.head = robot.indices(self.profile.head_joints.joints)
         margin = self.profile.position_margin
@@ -325,7 +331,8 @@ class CCLIK:
         velocity_scaled = False
         if len(b) and not held:  # saturation in the null space (saturation.py, Flacco et al.)
             qd_ik, n_sat = saturate_in_null_space(J, b, w, g.damping, qd_ik, lo_v, hi_v, self.vmax_ik, _solve)
-            velocity_scaled = n_sat > 0
+            qd_ik, n_more = self._iterate(tasks, row_w, b, w, qd_ik, lo_v, hi_v, dt)
+            velocity_scaled = n_sat + n_more > 0
             self.counters.velocity_scaled += velocity_scaled
 
         q_new = self.q.copy()
@@ -357,6 +364,63 @@ class CCLIK:
         return StepResult(q=q_new.copy(), qd=qd, qdd=qdd, weights=w, near=near, pair_names=self.collision.names,
                           clamped=clamped, velocity_scaled=velocity_scaled, guard_acted=guard_acted, held=held,
                           errors=errors, min_distance_after=min_after, elapsed_s=time.perf_counter() - t_start)
+
+    def _iterate(self, tasks: list[jac.TaskRows], row_w: np.ndarray | None, b: np.ndarray, w: np.ndarray,
+                 qd_ik: np.ndarray, lo_v: np.ndarray, hi_v: np.ndarray, dt: float) -> tuple[np.ndarray, int]:
+        """More than one CCLIK iteration per control step when the error is large (Gauss-Newton on the
+        step's own aim, the CLIK of Sciavicco and Siciliano iterated within one control period, as in
+        Buss, "Introduction to inverse kinematics with Jacobian transpose, pseudoinverse and damped
+        least squares methods", 2004, Sec. 7): the first iteration aimed the task at b Δt (Eq. 5) and
+        made the saturated q̇ of Eq. 6; at the posture it reaches, J is evaluated again and Eq. 6
+        solved (same W and λ) for what is still missing, r = b - Δx/Δt (Δx: the task displacement
+        made, exact: p_i - p_0 and log3(R_i R_0ᵀ)), inside what is left of the velocity box,
+        [lo - q̇, hi - q̇], saturated in the null space again. A joint the first iteration saturated
+        can so move back from its bound when the re-linearized task no longer wants it there (the
+        greedy saturation's one-way choice is revised: closer to the box-constrained least-squares
+        optimum), and the free joints correct the linearization. Runs only while a task row is
+        ``ITERATION_TOLERANCE`` (row-weighted) from its aim, at most ``ITERATIONS`` in all; q̇ stays
+        inside the box. Returns q̇ and how many joints were saturated in the extra iterations."""
+        g, model, data = self.gains, self.model, self.iter_data
+        n_sat = 0
+        if ITERATIONS < 2:
+            return qd_ik, 0
+        x0 = self._task_pose(self.data, tasks)
+        q_i = self.q.copy()
+        for _ in range(ITERATIONS - 1):
+            q_i[self.ik] = self.q[self.ik] + qd_ik * dt
+            jac.forward(model, data, q_i)
+            made = self._task_displacement(x0, self._task_pose(data, tasks))
+            if row_w is not None:
+                made = made * row_w
+            r = b - made / dt
+            if float(np.max(np.abs(r))) * dt < ITERATION_TOLERANCE:
+                break
+            J = jac.task_jacobian(model, data, tasks, self.ik)
+            if row_w is not None:
+                J = J * row_w[:, None]
+            delta = damped_solve(J, r, w, g.damping, _solve)
+            delta, k = saturate_in_null_space(J, r, w, g.damping, delta, lo_v - qd_ik, hi_v - qd_ik,
+                                              self.vmax_ik, _solve)
+            n_sat += k
+            qd_ik = np.minimum(np.maximum(qd_ik + delta, lo_v), hi_v)
+        return qd_ik, n_sat
+
+    @staticmethod
+    def _task_pose(data: pin.Data, tasks: list[jac.TaskRows]) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
+        """Each task's (rotation, position) at ``data``'s posture (None for a part it does not have)."""
+        return [(data.oMf[t.frame_id].rotation.copy() if t.orientation else None,
+                 data.oMf[t.frame_id].translation.copy() if t.position else None) for t in tasks]
+
+    @staticmethod
+    def _task_displacement(x0, x1) -> np.ndarray:
+        """Stacked like J: log3(R_1 R_0ᵀ) for orientation rows, p_1 - p_0 for position rows."""
+        rows = []
+        for (r0, p0), (r1, p1) in zip(x0, x1):
+            if r0 is not None:
+                rows.append(jac.orientation_error(r1, r0))
+            if p0 is not None:
+                rows.append(p1 - p0)
+        return np.concatenate(rows) if rows else np.zeros(0)
 
     # ------------------------------------------------------------ distances and the final guard
     def _near(self, within: float) -> NearPairs:
