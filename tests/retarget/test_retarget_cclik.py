@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from kagami.protocol import DescriptorTarget, Header, NudgeOffset, TaskFrame
+from kagami.retarget import cclik
 from kagami.retarget.cclik import CCLIK, Target
 from kagami.retarget.collision import all_distances
 from kagami.retarget.native import make_solver
@@ -155,6 +156,27 @@ def test_velocity_limit_is_never_exceeded(talos, backend):
         r = s.step(jump, DT)
         assert np.all(np.abs(r.qd[ik]) <= vmax * (1 + 1e-9))
     assert s.counters.velocity_scaled > 0
+
+
+def test_more_iterations_bring_a_saturated_hand_closer_within_the_velocity_limits(talos, backend, monkeypatch):
+    """CCLIK._iterate: on steps where joints saturate, the further iterations (re-linearized, inside
+    what is left of the velocity box) leave the hand nearer its target than the single step does."""
+    vmax = np.array([talos.profile.velocity_limits[j] for j in talos.profile.ik_joints])
+    ik = talos.indices(talos.profile.ik_joints)
+    mean_err, shipped = {}, cclik.ITERATIONS
+    for n in (1, shipped):
+        monkeypatch.setattr(cclik, "ITERATIONS", n)
+        s = make_solver(talos, backend)
+        p0 = s.positions()
+        goal = p0["left_wrist"] + np.array([0.3, 0.2, 0.4])
+        errs = []
+        for _ in range(40):
+            r = s.step({"left_wrist": still(goal), "right_wrist": still(p0["right_wrist"])}, DT)
+            assert np.all(np.abs(r.qd[ik]) <= vmax * (1 + 1e-9))
+            errs.append(np.linalg.norm(s.positions()["left_wrist"] - goal))
+        assert s.counters.velocity_scaled > 0
+        mean_err[n] = float(np.mean(errs))
+    assert shipped > 1 and mean_err[shipped] < mean_err[1]
 
 
 # ---------------------------------------------------------------- the pipeline (Retargeter)

@@ -49,12 +49,17 @@ def test_the_compiled_step_takes_its_constants_from_python_and_refuses_a_setup_w
             setup.guard_slides, tuple(setup.guard_shrink)) == (cclik.GUARD_TOLERANCE, cclik.GUARD_OVERSHOOT,
                                                                cclik.BAND_TOLERANCE, cclik.MIN_GRADIENT_NORM2,
                                                                cclik.GUARD_SLIDES, cclik.GUARD_SHRINK)
+    assert (setup.iterations, setup.iteration_tolerance) == (cclik.ITERATIONS, cclik.ITERATION_TOLERANCE)
     assert (setup.kp, setup.damping, setup.selection_hold_weight) == (g.kp, g.damping, g.selection_hold_weight)
     assert (setup.activation_distance, setup.safety_margin) == (coll.activation_distance, coll.safety_margin)
     assert setup.ik == s.ik.tolist() and np.array_equal(setup.lo_clamp, s.lo_clamp)
     texts = talos.model.saveToString(), talos.collision_model.saveToString()
     unset = native_setup(s)
     unset.switch_tie = float("nan")
+    with pytest.raises(ValueError, match="must be set"):
+        _cclik.Step(*texts, unset)
+    unset = native_setup(s)
+    unset.iterations = 0
     with pytest.raises(ValueError, match="must be set"):
         _cclik.Step(*texts, unset)
     assert _cclik.Step(*texts, native_setup(s)).n_pairs == s.collision.n_pairs

@@ -142,6 +142,7 @@ def native_setup(solver: CCLIK) -> _cclik.Setup:
     s.guard_tolerance, s.guard_overshoot = cclik.GUARD_TOLERANCE, cclik.GUARD_OVERSHOOT
     s.band_tolerance, s.min_gradient_norm2 = cclik.BAND_TOLERANCE, cclik.MIN_GRADIENT_NORM2
     s.guard_slides, s.guard_shrink = cclik.GUARD_SLIDES, list(cclik.GUARD_SHRINK)
+    s.iterations, s.iteration_tolerance = cclik.ITERATIONS, cclik.ITERATION_TOLERANCE
     return s
 
 

@@ -136,12 +136,14 @@ Step::Step(const std::string& model_text, const std::string& geometry_text, Setu
   need(s_.motion.rows() == n_pairs() && s_.motion.cols() == nv, "motion bound shape");
   for (double c : {s_.damping, s_.kp, s_.kp_orientation, s_.rho, s_.alpha, s_.beta, s_.selection_hold_weight,
                    s_.activation_distance, s_.safety_margin, s_.min_distance, s_.switch_tie, s_.guard_tolerance,
-                   s_.guard_overshoot, s_.band_tolerance, s_.min_gradient_norm2})
+                   s_.guard_overshoot, s_.band_tolerance, s_.min_gradient_norm2, s_.iteration_tolerance})
     need(std::isfinite(c), "every gain, distance and tolerance must be set (finite)");
   need(s_.guard_slides >= 0, "guard_slides must be set (>= 0)");
+  need(s_.iterations >= 1, "iterations must be set (>= 1)");
   for (double scale : s_.guard_shrink) need(scale > 0.0 && scale < 1.0, "guard_shrink scales must be in (0, 1)");
   data_ = std::make_unique<pinocchio::Data>(model_);
   check_data_ = std::make_unique<pinocchio::Data>(model_);
+  iter_data_ = std::make_unique<pinocchio::Data>(model_);
   gdata_ = std::make_unique<pinocchio::GeometryData>(geom_);
   for (auto& req : gdata_->distanceRequests) {  // as collision.SelfCollision.__init__
     req.enable_signed_distance = true;
@@ -225,6 +227,80 @@ void Step::task_rows(const Request& r, Mat& J, Vec& b, Vec& errors) {
       row += 3;
     }
   }
+}
+
+// jacobian.task_jacobian at ``data`` (after computeJointJacobians, updateFramePlacements), row-weighted
+void Step::task_jacobian(pinocchio::Data& data, const Request& r, Mat& J) {
+  int rows = 0;
+  bool weighted = false;
+  for (int t : r.tasks) {
+    rows += 3 * (s_.task_position[t] + s_.task_orientation[t]);
+    weighted |= s_.task_weight[t] != 1.0;
+  }
+  J.resize(rows, n_);
+  int row = 0;
+  for (int t : r.tasks) {
+    const double w = weighted ? s_.task_weight[t] : 1.0;
+    frame_jacobian_.setZero();
+    pinocchio::getFrameJacobian(model_, data, s_.task_frame[t], pinocchio::LOCAL_WORLD_ALIGNED, frame_jacobian_);
+    if (s_.task_orientation[t]) {
+      for (int i = 0; i < 3; ++i)
+        for (int c = 0; c < n_; ++c) J(row + i, c) = w * frame_jacobian_(3 + i, s_.ik[c]);
+      row += 3;
+    }
+    if (s_.task_position[t]) {
+      for (int i = 0; i < 3; ++i)
+        for (int c = 0; c < n_; ++c) J(row + i, c) = w * frame_jacobian_(i, s_.ik[c]);
+      row += 3;
+    }
+  }
+}
+
+// CCLIK._task_displacement (row-weighted here: CCLIK._iterate multiplies by the row weights)
+Vec Step::task_displacement(const pinocchio::Data& data0, const pinocchio::Data& data1, const Request& r) const {
+  int rows = 0;
+  bool weighted = false;
+  for (int t : r.tasks) {
+    rows += 3 * (s_.task_position[t] + s_.task_orientation[t]);
+    weighted |= s_.task_weight[t] != 1.0;
+  }
+  Vec made(rows);
+  int row = 0;
+  for (int t : r.tasks) {
+    const double w = weighted ? s_.task_weight[t] : 1.0;
+    const auto &a = data0.oMf[s_.task_frame[t]], &b = data1.oMf[s_.task_frame[t]];
+    if (s_.task_orientation[t]) {
+      const Eigen::Vector3d d = pinocchio::log3(Eigen::Matrix3d(b.rotation() * a.rotation().transpose()));
+      for (int i = 0; i < 3; ++i) made[row + i] = d[i] * w;
+      row += 3;
+    }
+    if (s_.task_position[t]) {
+      const Eigen::Vector3d d = b.translation() - a.translation();
+      for (int i = 0; i < 3; ++i) made[row + i] = d[i] * w;
+      row += 3;
+    }
+  }
+  return made;
+}
+
+// CCLIK._iterate: Gauss-Newton on the step's aim inside the rest of the velocity box
+int Step::iterate(const Request& r, const Vec& b, const Vec& w, Vec& qd_ik, const Vec& lo_v, const Vec& hi_v) {
+  int n_sat = 0;
+  if (s_.iterations < 2) return 0;
+  Vec q_i = q_;
+  Mat J;
+  for (int it = 0; it < s_.iterations - 1; ++it) {
+    for (int c = 0; c < n_; ++c) q_i[s_.ik[c]] = q_[s_.ik[c]] + qd_ik[c] * r.dt;
+    pinocchio::computeJointJacobians(model_, *iter_data_, q_i);
+    pinocchio::updateFramePlacements(model_, *iter_data_);
+    const Vec res = b - task_displacement(*data_, *iter_data_, r) / r.dt;
+    if (res.cwiseAbs().maxCoeff() * r.dt < s_.iteration_tolerance) break;
+    task_jacobian(*iter_data_, r, J);
+    Vec delta = damped_solve(J, res, w, s_.damping);
+    n_sat += saturate_in_null_space(J, res, w, s_.damping, delta, lo_v - qd_ik, hi_v - qd_ik, s_.vmax_ik);
+    qd_ik = (qd_ik + delta).cwiseMax(lo_v).cwiseMin(hi_v);
+  }
+  return n_sat;
 }
 
 // SelfCollision.scan
@@ -444,8 +520,10 @@ Outcome Step::step(const Request& r) {
     hi_v[c] = std::min(s_.vmax_ik[c], (band_hi[j] - q_[j]) / r.dt);
   }
   out.velocity_scaled = false;
-  if (b.size() && !out.held)
-    out.velocity_scaled = saturate_in_null_space(J, b, w, s_.damping, qd_ik, lo_v, hi_v, s_.vmax_ik) > 0;
+  if (b.size() && !out.held) {
+    const int n_sat = saturate_in_null_space(J, b, w, s_.damping, qd_ik, lo_v, hi_v, s_.vmax_ik);
+    out.velocity_scaled = n_sat + iterate(r, b, w, qd_ik, lo_v, hi_v) > 0;
+  }
 
   Vec q_new = q_;
   for (int c = 0; c < n_; ++c) q_new[s_.ik[c]] += qd_ik[c] * r.dt;

@@ -56,6 +56,8 @@ struct Setup {
   double band_tolerance = kUnset;      // cclik.BAND_TOLERANCE
   double min_gradient_norm2 = kUnset;  // cclik.MIN_GRADIENT_NORM2
   int guard_slides = -1;               // cclik.GUARD_SLIDES
+  int iterations = 0;                  // cclik.ITERATIONS
+  double iteration_tolerance = kUnset; // cclik.ITERATION_TOLERANCE
   std::vector<double> guard_shrink;    // cclik.GUARD_SHRINK
 };
 
@@ -106,6 +108,12 @@ class Step {
  private:
   // Eqs. 1-5
   void task_rows(const Request& r, Mat& J, Vec& b, Vec& errors);
+  // the task Jacobian alone at ``data``'s posture (row-weighted as in task_rows)
+  void task_jacobian(pinocchio::Data& data, const Request& r, Mat& J);
+  // the stacked task displacement from ``data0``'s posture to ``data1``'s (CCLIK._task_displacement)
+  Vec task_displacement(const pinocchio::Data& data0, const pinocchio::Data& data1, const Request& r) const;
+  // further iterations within the step (CCLIK._iterate); returns the joints saturated in them
+  int iterate(const Request& r, const Vec& b, const Vec& w, Vec& qd_ik, const Vec& lo_v, const Vec& hi_v);
   // Eqs. 9-15 per near pair: the ∂d/∂q rows (Eq. 10) and the switched W_COL_j (Eq. 11)
   void collision_weights(const Near& near, Mat& dd, Mat& w_col);
   // exact distances of ``candidates``; details of those < within
@@ -119,7 +127,7 @@ class Step {
 
   pinocchio::Model model_;
   pinocchio::GeometryModel geom_;
-  std::unique_ptr<pinocchio::Data> data_, check_data_;
+  std::unique_ptr<pinocchio::Data> data_, check_data_, iter_data_;
   std::unique_ptr<pinocchio::GeometryData> gdata_;
   Setup s_;
   int n_;  // IK joints

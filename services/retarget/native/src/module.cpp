@@ -95,6 +95,8 @@ NB_MODULE(_cclik, m) {
       .def_rw("band_tolerance", &Setup::band_tolerance)
       .def_rw("min_gradient_norm2", &Setup::min_gradient_norm2)
       .def_rw("guard_slides", &Setup::guard_slides)
+      .def_rw("iterations", &Setup::iterations)
+      .def_rw("iteration_tolerance", &Setup::iteration_tolerance)
       .def_rw("guard_shrink", &Setup::guard_shrink);
 
   nb::class_<Near>(m, "Near", "Pairs with their exact distances, nearest points and normals (collision.NearPairs).")
