@@ -60,6 +60,10 @@ class Score:
     """Largest |q̇| / limit seen."""
     min_distance: float = np.inf
     pen_steps: int = 0
+    saturated: list[np.ndarray] = field(default_factory=list)
+    """Per scored frame: which IK joints ran at their velocity limit (for --explain)."""
+    guard: list[bool] = field(default_factory=list)
+    """Per scored frame: the guard acted (Kagami only, for --explain)."""
 
     def pct(self, what: str, p: float) -> float:
         v = np.asarray(getattr(self, what)) * 1e3
@@ -81,7 +85,9 @@ class Scorer:
             err = float(np.linalg.norm(pos[name] - tgt.position))
             (s.hand if name in HANDS else s.elbow if name in ELBOWS else []).append(err)
         s.limit_violations += int(np.count_nonzero((q < self.robot.lower - 1e-12) | (q > self.robot.upper + 1e-12)))
-        ratio = float(np.max(np.abs(q[self.ik] - q_before[self.ik]) / dt / self.vmax))
+        rel = np.abs(q[self.ik] - q_before[self.ik]) / dt / self.vmax
+        s.saturated.append(rel >= 1.0 - 1e-6)
+        ratio = float(np.max(rel))
         s.vel_worst = max(s.vel_worst, ratio)
         s.vel_violations += ratio > 1.0 + VEL_TOL
         if check_distance:
@@ -183,6 +189,7 @@ def run_clip(robot, names, points, rate: float, stride: int, distance_every: int
                 acted = kagami.counters.collision_guard_acts != guard_before
                 guard_before = kagami.counters.collision_guard_acts
                 ks.step_s.append(elapsed)
+                ks.guard.append(acted)
                 scorer.score(ks, q_before, kagami.q, targets, dt,
                              check_distance=scored and (k % distance_every == 0 or acted))
             else:
@@ -195,8 +202,26 @@ def run_clip(robot, names, points, rate: float, stride: int, distance_every: int
                              check_distance=scored and k % distance_every == 0)
         if not scored:  # errors are kept on scored frames only (the step still runs on every frame)
             for s in (ks, ms):
-                del s.hand[-2:], s.elbow[-2:]
+                del s.hand[-2:], s.elbow[-2:], s.saturated[-1:]
+            del ks.guard[-1:]
     return ks, ms, mk.n_pairs
+
+
+def explain(name: str, ks: Score, ms: Score, joints: list[str]) -> str:
+    """Where Kagami's p95 hand error comes from on one clip: of the scored frames whose worse hand
+    is at or beyond Kagami's p95, the share where a joint ran at its velocity limit (and which joints
+    most often), where the guard acted, and where mink was beyond its own p95 on the same frame."""
+    k_worst = np.asarray(ks.hand).reshape(-1, 2).max(axis=1)
+    m_worst = np.asarray(ms.hand).reshape(-1, 2).max(axis=1)
+    tail = k_worst >= np.percentile(ks.hand, 95)
+    if not tail.any():
+        return f"{name[:40]:40s} (no frames)"
+    sat = np.asarray(ks.saturated)[tail]
+    top = np.argsort(-sat.sum(axis=0))[:3]
+    share = ", ".join(f"{joints[j].removesuffix('_joint')} {sat[:, j].mean():.0%}" for j in top if sat[:, j].any())
+    return (f"{name[:40]:40s} frames {int(tail.sum()):4d}  saturated {sat.any(axis=1).mean():4.0%}  guard "
+            f"{np.asarray(ks.guard)[tail].mean():4.0%}  mink also ≥ its p95 {(m_worst[tail] >= np.percentile(ms.hand, 95)).mean():4.0%}"
+            f"  joints at their limit: {share or '-'}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -212,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", choices=("native", "python"), default="native",
                     help="Kagami's CCLIK step: the compiled one (what runs) or the Python reference [native]")
     ap.add_argument("--full", action="store_true", help="whole clips, every frame scored, distances every frame")
+    ap.add_argument("--explain", action="store_true",
+                    help="per clip: what Kagami's frames at or beyond its hand p95 have in common (saturated "
+                         "joints, guard, mink's error on the same frames)")
     args = ap.parse_args(argv)
     if args.full:
         args.seconds, args.stride, args.distance_every = float("inf"), 1, 1
@@ -246,6 +274,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name[:40]:40s} {label:6s} {n:5d} {s.pct('hand', 50):8.2f} {s.pct('hand', 95):8.2f} "
                   f"{s.pct('elbow', 50):7.2f} {s.pct('elbow', 95):7.2f} {s.limit_violations:3d} {s.vel_violations:3d} "
                   f"{s.vel_worst:6.2f} {s.min_distance * 1e3:8.2f} {s.pen_steps:3d} {np.median(s.step_s) * 1e3:7.3f}")
+    if args.explain:
+        print("where Kagami's hand p95 comes from (frames with the worse hand at or beyond Kagami's p95):")
+        for name, _, ks, ms in rows:
+            print(explain(name, ks, ms, list(robot.profile.ik_joints)))
     step_ratio = np.median([np.median(k.step_s) / np.median(m.step_s) for _, _, k, m in rows])
     p50 = np.median([k.pct("hand", 50) / m.pct("hand", 50) for _, _, k, m in rows])
     p95 = np.median([k.pct("hand", 95) / m.pct("hand", 95) for _, _, k, m in rows])
