@@ -17,7 +17,10 @@ Safety beyond the paper, in this order, each counted when it acts:
 2. Velocity and joint limits: each IK joint has a velocity box, its velocity limit intersected with
    what keeps it ``position_margin`` inside its limits over the step; a q̇ outside it is saturated in
    the null space (:mod:`saturation`, Flacco et al.: the worst joint is fixed at its bound and Eq. 6
-   re-solved for the others) instead of being scaled down uniformly (every joint slowed).
+   re-solved for the others) instead of being scaled down uniformly (every joint slowed). When the
+   task is still far from the step's aim (joints saturated), further CCLIK iterations within the step
+   re-linearize at the posture reached and solve Eq. 6 again inside what is left of the box
+   (``CCLIK._iterate``; at most ``ITERATIONS`` in all).
 3. Joint limits: the integrated posture is clamped ``position_margin`` inside the limits (a backstop:
    the box already keeps it there, but for rounding).
 4. Collision guard: the step (IK and head joints) is checked exactly with coal; if any pair would
@@ -71,7 +74,7 @@ BAND_TOLERANCE = 1e-12
 """rad: a joint this close to its limits band counts as at the limit (it cannot help a slide)."""
 MIN_GRADIENT_NORM2 = 1e-12
 """A violating pair's distance gradient with a squared norm below this gives no slide direction."""
-ITERATIONS = 3
+ITERATIONS = 6
 """Most CCLIK iterations per control step (1: the paper's single step; see ``CCLIK._iterate``)."""
 ITERATION_TOLERANCE = 1e-3
 """m (rad for orientation rows): a further iteration runs only while some row of the task is still
