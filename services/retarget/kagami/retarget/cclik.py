@@ -373,7 +373,7 @@ class CCLIK:
         """More than one CCLIK iteration per control step when the error is large (Gauss-Newton on the
         step's own aim, the CLIK of Sciavicco and Siciliano iterated within one control period, as in
         Buss, "Introduction to inverse kinematics with Jacobian transpose, pseudoinverse and damped
-        least squares methods", 2004, Sec. 7): the first iteration aimed the task at b Δt (Eq. 5) and
+        least squares methods", 2004): the first iteration aimed the task at b Δt (Eq. 5) and
         made the saturated q̇ of Eq. 6; at the posture it reaches, J is evaluated again and Eq. 6
         solved (same W and λ) for what is still missing, r = b - Δx/Δt (Δx: the task displacement
         made, exact: p_i - p_0 and log3(R_i R_0ᵀ)), inside what is left of the velocity box,
