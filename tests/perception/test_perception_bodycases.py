@@ -150,3 +150,59 @@ def test_bandai_arms_against_the_body_are_found() -> None:
         score.add(tracker.update(detect_body(f.depth, f.intrinsics), f.t), f.keypoints_cam)
     assert score.detected_pct >= 80.0, score.line()
     assert score.pct("hand", 50) < 0.06e3 and score.swaps == 0, score.line()
+
+
+def stream_messages(frames_depths):
+    """(frame, depth) pairs as the DepthImage messages of one camera, in order."""
+    from dataclasses import replace
+
+    from kagami.perception.depthmsg import depth_image
+    from kagami.runtime.node import new_header
+
+    return [depth_image(replace(f, depth=d.astype(np.float32)), new_header("test-camera", i + 1))
+            for i, (f, d) in enumerate(frames_depths)]
+
+
+def stream_wrist_errors(stream, msg, f) -> list[float]:
+    out = stream.process(msg, msg.header.wall_ns)
+    assert out is not None, stream.reason
+    pts = dict(zip(out.names, out.camera))
+    return [float(np.linalg.norm(pts[n] - f.keypoints_cam[INDEX[n]])) for n in ("left_wrist", "right_wrist")]
+
+
+def test_the_depth_stream_never_learns_a_person_in_view_while_it_learns(idle) -> None:
+    """--depth-background-frames with the operator in view from the first frame: the learnt
+    background leaves their pixels unknown (foreground), so they are still found afterwards."""
+    from kagami.perception.depthbody import DepthBodyStream, DepthMount
+
+    stream = DepthBodyStream(DepthMount(depth_background_frames=3, depth_max_age_s=0))
+    msgs = stream_messages([(f, f.depth) for f in idle] * 2)
+    for msg, f in zip(msgs, idle * 2):
+        assert max(stream_wrist_errors(stream, msg, f)) < 0.10
+    bg = stream.background
+    assert bg is not None and bg.ready
+    assert (bg.background[person_mask(idle[0])] == 0).mean() > 0.9  # the person stayed unknown
+
+
+def test_the_depth_stream_learns_the_empty_room_and_then_drops_the_chair(idle) -> None:
+    from kagami.perception.depthbody import DepthBodyStream, DepthMount
+
+    stream = DepthBodyStream(DepthMount(depth_background_frames=3, depth_max_age_s=0))
+    room = [(f, with_chair(f, empty_room(f))[0]) for f in idle[:3]]
+    scene = [(f, with_chair(f, f.depth)[0]) for f in idle]
+    msgs = stream_messages(room + scene)
+    for msg in msgs[:3]:  # the plain rule takes the chair for a torso (no hands): not kept out of learning
+        out = stream.process(msg, msg.header.wall_ns)
+        assert out is None or not {"left_wrist", "right_wrist"} & set(out.names)
+    assert stream.background is not None and stream.background.ready
+    for msg, f in zip(msgs[3:], idle):
+        assert max(stream_wrist_errors(stream, msg, f)) < 0.10
+    _, box = with_chair(idle[0], idle[0].depth)
+    assert (stream.background.background[box] > 0).mean() > 0.8  # the chair is background
+
+
+def test_depth_background_frames_must_not_be_negative() -> None:
+    from kagami.perception.depthbody import DepthMount
+
+    with pytest.raises(ValueError, match="depth-background-frames"):
+        DepthMount(depth_background_frames=-1)

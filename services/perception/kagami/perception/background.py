@@ -8,7 +8,9 @@ is learnt and every pixel at (or behind) it is background:
 * **Learning.** The first ``learn_frames`` frames given to :meth:`BackgroundModel.update` (the
   operator steps in after them, or a recording of the empty room is given first) are kept; the
   background is their per-pixel median (pixels with a return in fewer than half of them stay
-  unknown, 0).
+  unknown, 0). Pixels of the person's silhouette (dilated by ``guard_px``) in a learning frame
+  count as no return, so a person already in view while it learns is not learnt: where they
+  stood the background stays unknown (foreground) until the running median sees the scene there.
 * **Running median.** After that, each frame moves every background pixel *outside the person's
   silhouette* (dilated by ``guard_px``) towards the frame by at most ``step_m`` (a running median:
   ``b += step · sign(z - b)``), so a chair moved away, or one seen beside the person once they
@@ -69,21 +71,27 @@ class BackgroundModel:
         d = np.asarray(depth, dtype=np.float32)
         if self._bg is not None and self._bg.shape != d.shape or self._learning and self._learning[0].shape != d.shape:
             self._learning, self._bg = [], None
+        covered = self._covered(person, d.shape)
         if self._bg is None:
-            self._learning.append(d.copy())
+            self._learning.append(d.copy() if covered is None else np.where(covered, np.float32(0), d))
             if len(self._learning) >= self.cfg.learn_frames:
                 self._bg = learnt(np.stack(self._learning))
                 self._learning = []
             return
         free = (d > 0) & (self._bg > 0)
         unknown = (d > 0) & (self._bg <= 0)
-        if person is not None and person.any():
-            g = self.cfg.guard_px
-            covered = cv2.dilate(person.astype(np.uint8), np.ones((2 * g + 1, 2 * g + 1), np.uint8)).astype(bool)
+        if covered is not None:
             free &= ~covered
             unknown &= ~covered
         self._bg[free] += np.float32(self.cfg.step_m) * np.sign(d[free] - self._bg[free])
         self._bg[unknown] = d[unknown]
+
+    def _covered(self, person: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray | None:
+        """The person's silhouette dilated by ``guard_px`` (None: no person, or a mask of another size)."""
+        if person is None or person.shape != shape or not person.any():
+            return None
+        g = self.cfg.guard_px
+        return cv2.dilate(person.astype(np.uint8), np.ones((2 * g + 1, 2 * g + 1), np.uint8)).astype(bool)
 
     def foreground(self, depth: np.ndarray) -> np.ndarray:
         """(H, W) bool: pixels with a return nearer than the background by ``margin_m`` (or where it

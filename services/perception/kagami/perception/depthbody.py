@@ -8,7 +8,11 @@ What the perception service runs with ``--body depth…``:
 2. :class:`DepthBodyStream` — per frame taken: ordering (a frame of the same camera with a lower
    ``seq`` and an older wall stamp is ``out_of_order``; a lower ``seq`` with a newer stamp is a
    camera restart and resets the tracker), age (older than ``depth_max_age_s`` by the wall clock:
-   ``stale``), then :func:`~.bodydetect.detect_body`, the reach gate (:func:`reach_gate`: a
+   ``stale``), then :func:`~.bodydetect.detect_body` (with the scene's
+   :class:`~.background.BackgroundModel` when ``depth_background_frames`` > 0: fed every frame
+   with the person's silhouette — while it learns, only a silhouette with both hands found, since
+   a chair in the empty room passes the plain rule's torso test — and reset with the tracker on a
+   camera restart), the reach gate (:func:`reach_gate`: a
    wrist or elbow farther from its shoulder than an arm reaches is not found) and
    :class:`~.bodytrack.BodyTracker`, then the camera → human frame transform of :class:`DepthMount`.
 3. **Missing keypoints**: a keypoint not found in a frame where the person is found repeats its
@@ -38,6 +42,7 @@ import numpy as np
 
 from kagami.protocol import HUMAN_KEYPOINTS, DepthImage
 
+from .background import BackgroundConfig, BackgroundModel
 from .bodydetect import INDEX, BodyDetection, DetectorConfig, detect_body
 from .bodytrack import BodyTracker
 from .pinhole import CameraPose, Intrinsics
@@ -70,6 +75,10 @@ class DepthMount:
         "help": "frame rate of the built-in simulated camera (depth:sim:...)"})
     depth_noise: str = field(default="default", metadata={
         "help": "ToF noise of the built-in simulated camera: default | none"})
+    depth_background_frames: int = field(default=0, metadata={
+        "help": "learn a background model of the static scene from this many first frames (the person "
+                "masked out) and drop whatever is no nearer than it, e.g. a chair beside the person "
+                "(0: off; a fixed camera only)"})
 
     def __post_init__(self) -> None:
         vals = (self.depth_camera_x_m, self.depth_camera_y_m, self.depth_camera_z_m, self.depth_camera_pitch_deg)
@@ -79,6 +88,8 @@ class DepthMount:
             raise ValueError(f"--depth-camera-pitch-deg must be within -89..89, got {self.depth_camera_pitch_deg}")
         if min(self.depth_wrist_reach_m, self.depth_elbow_reach_m) < 0:
             raise ValueError("--depth-wrist-reach-m and --depth-elbow-reach-m must not be negative")
+        if self.depth_background_frames < 0:
+            raise ValueError(f"--depth-background-frames must not be negative, got {self.depth_background_frames}")
         if self.depth_max_age_s < 0 or not self.depth_sim_rate_hz > 0:
             raise ValueError("--depth-max-age-s must not be negative and --depth-sim-rate-hz must be positive")
 
@@ -160,12 +171,14 @@ class DepthBodyStream:
 
     def __init__(self, mount: DepthMount = DepthMount(), detector: DetectorConfig | None = None,
                  detect: Callable[[np.ndarray, Intrinsics, DetectorConfig], BodyDetection] = detect_body) -> None:
-        """``detect``: the frame detector (:func:`~.bodydetect.detect_body`; tests pass crafted detections)."""
+        """``detect``: the frame detector (:func:`~.bodydetect.detect_body`; tests pass crafted detections;
+        with a background model it is called with ``background=``)."""
         self.detect = detect
         self.mount = mount
         self.pose = mount.pose
         self.detector = detector or DetectorConfig(mirrored=mount.depth_mirrored)
         self.tracker = BodyTracker()
+        self.background = self._new_background()
         self.counts = dict.fromkeys(COUNTERS, 0)
         self.reason = "waiting for depth frames"
         self._held = np.full((len(HUMAN_KEYPOINTS), 3), np.nan)
@@ -179,9 +192,27 @@ class DepthBodyStream:
                 return "out_of_order"
             self.counts["depth_camera_restarts"] += 1
             self.tracker = BodyTracker()
+            self.background = self._new_background()
             self._forget()
         self._last = (h.source, h.seq, h.wall_ns)
         return ""
+
+    def _new_background(self) -> BackgroundModel | None:
+        n = self.mount.depth_background_frames
+        return BackgroundModel(BackgroundConfig(learn_frames=n)) if n > 0 else None
+
+    def _detect(self, depth: np.ndarray, intr: Intrinsics) -> BodyDetection:
+        model = self.background
+        if model is None:
+            return self.detect(depth, intr, self.detector)
+        det = self.detect(depth, intr, self.detector, background=model.background)
+        if det.reason.startswith("background model"):  # the camera's image size changed: learn again
+            model.update(depth)
+            return self.detect(depth, intr, self.detector)
+        # While learning, only a silhouette with both hands found is a person to keep out of the
+        # background: furniture in the empty room passes the plain rule's torso test, but has no hands.
+        model.update(depth, det.silhouette if model.ready or det.both_hands else None)
+        return det
 
     def _forget(self) -> None:
         self._held[:] = np.nan
@@ -204,7 +235,7 @@ class DepthBodyStream:
             self.reason = f"stale depth frame ({age:.2f} s old)"
             return None
         depth, intr = image_depth(msg)
-        det, cut = reach_gate(self.detect(depth, intr, self.detector), self.mount.depth_wrist_reach_m,
+        det, cut = reach_gate(self._detect(depth, intr), self.mount.depth_wrist_reach_m,
                               self.mount.depth_elbow_reach_m)
         self.counts["depth_keypoints_implausible"] += cut
         det = self.tracker.update(det, msg.header.stamp_ns / 1e9)
