@@ -193,11 +193,11 @@ def second_browser(browser, url: str, first, pages: list, servo: StandInServo) -
     who is in control; it cannot resume (refused), but its e-stop goes through."""
     page = browser.new_page(viewport={"width": 800, "height": 600})
     pages.append(page)
-    page.goto(url)
-    page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=60_000)
-    page.locator('.history-entry[data-status="rejected"]').wait_for(timeout=20_000)
-    page.locator('.history-entry[data-status="parsed"]').wait_for(timeout=20_000)
-    page.locator('#control[data-holder^="browser"]').wait_for(timeout=20_000)
+    page.goto(url, timeout=120_000)
+    page.locator('#mode-badge[data-mode="estop"]').wait_for(timeout=120_000)  # a second chromium, starved
+    page.locator('.history-entry[data-status="rejected"]').wait_for(timeout=60_000)
+    page.locator('.history-entry[data-status="parsed"]').wait_for(timeout=60_000)
+    page.locator('#control[data-holder^="browser"]').wait_for(timeout=60_000)
     assert first.locator('#mode-badge[data-mode="estop"]').count() == 1  # the first is still there
     before = len(servo.commands.messages)
     page.get_by_role("button", name="Resume").click()
@@ -241,10 +241,14 @@ def test_console_in_browser(bus, start_console, start_service, artifacts_dir) ->
                 other = p.chromium.launch(executable_path=str(CHROMIUM), args=HEADLESS)
                 second_browser(other, url, pages[0], pages, servo)
                 print(f"second browser done at {time.monotonic() - t_start:.1f} s", flush=True)
-            except Exception:
-                for i, pg in enumerate(pages):  # what the browser showed when it failed
-                    pg.screenshot(path=str(artifacts_dir / f"console-failed-{i}.png"))
-                    (artifacts_dir / f"console-failed-{i}.html").write_text(pg.content())
+            except Exception as exc:
+                print(f"failed: {type(exc).__name__}: {exc}", flush=True)
+                for i, pg in enumerate(pages):  # what the browser showed when it failed (never masks the failure)
+                    try:
+                        (artifacts_dir / f"console-failed-{i}.html").write_text(pg.content())
+                        pg.screenshot(path=str(artifacts_dir / f"console-failed-{i}.png"), timeout=60_000)
+                    except Exception as diag:  # noqa: BLE001 - a starved browser: keep the original error
+                        print(f"page {i}: no screenshot ({type(diag).__name__})", flush=True)
                 (artifacts_dir / "console-failed.log").write_text(
                     console.output() + "\n--- speech ---\n" + speech.output())
                 raise

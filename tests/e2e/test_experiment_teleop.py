@@ -366,10 +366,11 @@ def _bring(op: Teleop, pincher: Pincher, target, log: list, tries: int = 4, ball
     return np.asarray(target()) - here
 
 
-def _grasp_and_lift(start_service, inputs, tmp_path, bus) -> tuple[Teleop, Pincher, object, dict]:
+def _grasp_and_lift(start_service, inputs, tmp_path, bus, body: str = "bvh") -> tuple[Teleop, Pincher, object, dict]:
     """The scene stack; the operator brings the pinch point 10 cm over the ball, then onto it (nudges
     sized from the ball's pose in sim/contacts), says "close right hand", then "move right hand up
-    25 cm". Asserts the pinch and the lift; returns what was measured."""
+    25 cm". Asserts the pinch and the lift; returns what was measured. ``body="depth:sim"``: the
+    frozen clip seen by the (noise-free) simulated depth camera and detected (Section III)."""
     from kagami.protocol import ContactReport
     from kagami.sim.scene import OBJECTS
 
@@ -380,7 +381,8 @@ def _grasp_and_lift(start_service, inputs, tmp_path, bus) -> tuple[Teleop, Pinch
              start_service("sync", "--max-nudge-offset-m", "0.9", "--nudge-ramp-s", str(GRASP_RAMP_S), wait=False),
              start_service("speech", "--max-nudge-m", "0.3", wait=False),
              start_service("perception", *perception_args(str(clips / FROZEN_NAME), str(clips),
-                                                          str(clips / VIDEO_NAME)), wait=False)]
+                                                          str(clips / VIDEO_NAME), body=body),
+                           *(["--depth-noise", DEPTH_NOISE] if body.startswith("depth") else []), wait=False)]
     op = Teleop(bus, kin)
     contacts = bus.collect("sim/contacts", ContactReport)
     pincher = Pincher()
@@ -412,7 +414,7 @@ def _grasp_and_lift(start_service, inputs, tmp_path, bus) -> tuple[Teleop, Pinch
     out.update(above_err_mm=np.round(above * 1e3, 1).tolist(), at_err_mm=np.round(at * 1e3, 1).tolist(),
                ball_pushed_mm=pushed * 1e3, gripper_rad=q_grip, grip_n={k: round(v, 1) for k, v in grip.items()},
                lift_mm=lift * 1e3, grasp_s=time.monotonic() - t_start)
-    print("\nGRASP", {k: v for k, v in out.items() if k != "log"}, "steps (mm)", out["log"], flush=True)
+    print(f"\nGRASP ({body})", {k: v for k, v in out.items() if k != "log"}, "steps (mm)", out["log"], flush=True)
     assert np.linalg.norm(at) < GRASP_TOL_M, f"the pinch point did not reach the ball: {np.round(at * 1e3, 1)} mm"
     assert pushed < 0.01, f"the open fingers pushed the ball {pushed * 1e3:.0f} mm"
     assert -0.8 < q_grip < -0.2, f"the gripper was not stopped by the ball: {q_grip:.3f} rad"
@@ -427,6 +429,13 @@ def test_teleop_scene_grasp_and_lift(bus, start_service, inputs, tmp_path):
     """Experiment 1 with the scene, up to the lift: typed commands bring the open gripper onto the
     ball, close it on the ball and lift it 25 cm (ball pose: ContactReport.objects)."""
     _grasp_and_lift(start_service, inputs, tmp_path, bus)
+
+
+def test_teleop_scene_grasp_and_lift_depth(bus, start_service, inputs, tmp_path):
+    """The grasp and lift with the body through the depth path (issue 15): the frozen clip's pose is
+    seen by the simulated ToF camera and detected; the typed nudges then bring the gripper onto the
+    ball, close it and lift it, with the same assertions as the BVH-direct run."""
+    _grasp_and_lift(start_service, inputs, tmp_path, bus, body="depth:sim")
 
 
 def test_teleop_scene_grasp_into_bin(bus, start_service, inputs, tmp_path):
