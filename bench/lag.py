@@ -1,0 +1,226 @@
+"""Motion lag as the operator feels it: how far the simulated robot's hand trails the human's.
+
+Starts the whole stack (sim as the robot, servo, retarget, sync, perception, console) as real
+processes on an isolated Zenoh bus on loopback. Perception starts with its body stream stopped:
+the *idle* window measures each service's CPU use. Then the bench starts the body source (the
+synthetic demonstrator, or a BVH clip with ``--body bvh:FILE``) through ``perception/control``
+and records, during the *gesture* window:
+
+* the human's hands: every ``BodyKeypoints`` (noise-free sensor model), placed at the instant the
+  person was there — the header stamp minus the sensor model's ``--latency-s`` — and mapped into
+  the robot's base frame exactly as retarget scales them (``kagami.robot.scaling``: shoulder
+  anchor, limb scale, axes), then resampled densely by a natural cubic spline;
+* the robot's hands: forward kinematics (Pinocchio, the profile's reduced model) of every
+  ``robot/state`` the sim publishes, at the time the joints were there (``sample_ns``);
+* the trace latency: keypoints message → first joint command derived from it (as
+  ``bench/latency.py``).
+
+The lag per hand is the shift best aligning the two trajectories, by normalized cross-correlation
+over sliding 2 s windows (``kagami.runtime.motionlag``); the residual is the distance left after
+the shift; the overshoot is how far the robot's hand passes its resting position where the
+human's hand comes to rest.
+
+    .venv/bin/python bench/lag.py [--body-rate-hz 14|30] [--latency-s 0.03] [--seconds 30]
+                                  [--sync-args "--delay-s 0.1"] [--body bvh:../shared/data/mocap/...]
+
+Last line: ``BENCH lag lag_ms_p50=... lag_ms_p95=... residual_mm_p50=... overshoot_mm_p95=...
+trace_ms_p99=... stack_cpu_idle=... stack_cpu_gesture=...`` (CPU in cores, every service summed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from kagami.protocol import BodyKeypoints, JointCommand, JointState, SourceControl
+from kagami.robot import load_profile
+from kagami.robot.model import build_model
+from kagami.robot.scaling import build_maps
+from kagami.runtime.motionlag import motion_stops, natural_spline, overshoot, resample, window_lags
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
+from support.harness import TestBus, free_port, measure_window, running_stack  # noqa: E402
+
+HANDS = ("left_wrist", "right_wrist")
+DT = 0.005
+
+
+class Recorder:
+    """Keypoints, joint states and trace stamps received while ``on`` is set."""
+
+    def __init__(self) -> None:
+        self.on = threading.Event()
+        self.lock = threading.Lock()
+        self.keypoints: list[tuple[int, tuple[str, ...], np.ndarray]] = []
+        self.states: list[tuple[int, tuple[str, ...], np.ndarray]] = []
+        self.kp_stamp: dict[tuple[str, int], int] = {}
+        self.cmd_stamp: dict[tuple[str, int], int] = {}
+
+    def on_keypoints(self, msg: BodyKeypoints) -> None:
+        if self.on.is_set():
+            pts = np.asarray(msg.points, float).reshape(len(msg.names), 3)
+            with self.lock:
+                self.keypoints.append((msg.header.stamp_ns, tuple(msg.names), pts))
+                self.kp_stamp[(msg.header.source, msg.header.seq)] = msg.header.stamp_ns
+
+    def on_state(self, msg: JointState) -> None:
+        if self.on.is_set():
+            t = msg.sample_ns if msg.sample_ns is not None else msg.header.stamp_ns
+            with self.lock:
+                self.states.append((t, tuple(msg.names), np.asarray(msg.q, float)))
+
+    def on_command(self, msg: JointCommand) -> None:
+        o = msg.header.origin
+        if self.on.is_set() and o is not None:
+            with self.lock:
+                self.cmd_stamp.setdefault((o.source, o.seq), msg.header.stamp_ns)
+
+
+class Kinematics:
+    """The profile's reduced model: the hands' robot frames, and the human -> robot scaling maps."""
+
+    def __init__(self, profile_name: str) -> None:
+        profile = load_profile(profile_name)
+        self.robot = build_model(profile)
+        model = self.robot.model
+        self.data = model.createData()
+        pin.framesForwardKinematics(model, self.data, self.robot.q_reference)
+        frames = {f.name: self.data.oMf[i].translation.copy() for i, f in enumerate(model.frames)}
+        self.maps = build_maps(profile, frames)
+        self.frame_ids = {d.name: self.robot.frame_id(d.frame) for d in profile.descriptors if d.name in HANDS}
+        self._index: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    def hands(self, names: tuple[str, ...], q: np.ndarray) -> dict[str, np.ndarray]:
+        """Hand frame positions (base frame) for a measured joint state."""
+        if names not in self._index:
+            known = [(i, self.robot.idx_q(n)) for i, n in enumerate(names) if self.robot.model.existJointName(n)]
+            self._index[names] = (np.array([a for a, _ in known], int), np.array([b for _, b in known], int))
+        src, dst = self._index[names]
+        full = self.robot.q_reference.copy()
+        full[dst] = q[src]
+        pin.framesForwardKinematics(self.robot.model, self.data, full)
+        return {h: self.data.oMf[f].translation.copy() for h, f in self.frame_ids.items()}
+
+    def human_target(self, hand: str, names: tuple[str, ...], pts: np.ndarray) -> np.ndarray | None:
+        """The hand's keypoint as retarget's target p_r (robot base frame), None if a point is missing."""
+        m = self.maps[hand]
+        idx = {n: i for i, n in enumerate(names)}
+        if hand not in idx or m.descriptor.anchor not in idx:
+            return None
+        zero = np.zeros(3)
+        return m.target(pts[idx[hand]], zero, pts[idx[m.descriptor.anchor]], zero)[0]
+
+
+def analyse(rec: Recorder, kin: Kinematics, latency_s: float) -> dict[str, object]:
+    """Per hand: window lags, residuals and stop overshoots."""
+    with rec.lock:
+        kps, states = list(rec.keypoints), list(rec.states)
+    states.sort(key=lambda s: s[0])
+    t_r = np.array([s[0] for s in states]) / 1e9
+    robot = [kin.hands(n, q) for _, n, q in states]
+    out: dict[str, object] = {}
+    for hand in HANDS:
+        rows = [((stamp / 1e9) - latency_s, kin.human_target(hand, names, pts)) for stamp, names, pts in kps]
+        rows = [(t, p) for t, p in rows if p is not None]
+        rows.sort(key=lambda r: r[0])
+        t_h = np.array([t for t, _ in rows])
+        keep = np.concatenate([[True], np.diff(t_h) > 0]) if len(t_h) else np.array([], bool)
+        t_h, p_h = t_h[keep], np.array([p for _, p in rows])[keep]
+        if len(t_h) < 4 or len(t_r) < 4:
+            out[hand] = ([], [])
+            continue
+        lo, hi = max(t_h[0], t_r[0]), min(t_h[-1], t_r[-1])
+        grid = np.arange(lo, hi, DT)
+        h = natural_spline(t_h, p_h, grid)
+        r = resample(t_r, np.array([x[hand] for x in robot]), grid)
+        lags = window_lags(grid, h, r)
+        overs = [overshoot(grid, r, s) for s in motion_stops(grid, h)]
+        out[hand] = (lags, [o for o in overs if np.isfinite(o)])
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=30.0, help="gesture (measurement) window, s")
+    parser.add_argument("--idle-seconds", type=float, default=6.0, help="idle window (body stream stopped), s")
+    parser.add_argument("--body-rate-hz", type=float, default=14.0, help="perception's body stream rate (14 or 30)")
+    parser.add_argument("--latency-s", type=float, default=0.03,
+                        help="perception sensor model latency: frames show the person this long ago (s)")
+    parser.add_argument("--body", default="synthetic", help="perception body source: synthetic or bvh:FILE")
+    parser.add_argument("--gesture", default="", help="synthetic: one gesture (empty: the demonstrator's cycle)")
+    parser.add_argument("--profile", default="talos")
+    parser.add_argument("--no-console", action="store_true", help="leave the console out of the stack")
+    for svc in ("sync", "retarget", "servo", "sim", "perception"):
+        parser.add_argument(f"--{svc}-args", default="", help=f"extra options of {svc} (one string)")
+    args = parser.parse_args()
+
+    kin = Kinematics(args.profile)
+    bus = TestBus()
+    rec = Recorder()
+    bus.node.subscribe("human/keypoints", BodyKeypoints, rec.on_keypoints)
+    bus.node.subscribe("robot/state", JointState, rec.on_state)
+    bus.node.subscribe("robot/command", JointCommand, rec.on_command)
+    control = bus.publisher("perception/control", SourceControl)
+    extra = {s: shlex.split(getattr(args, f"{s}_args")) for s in ("sync", "retarget", "servo", "sim", "perception")}
+    stack: list[tuple[str, tuple[str, ...]]] = [
+        ("sim", tuple(extra["sim"])), ("servo", tuple(extra["servo"])), ("retarget", tuple(extra["retarget"])),
+        ("sync", tuple(extra["sync"])),
+        ("perception", ("--body", args.body, "--body-rate-hz", str(args.body_rate_hz), "--latency-s",
+                        str(args.latency_s), "--autostart", "false", *extra["perception"]))]
+    if not args.no_console:
+        stack.append(("console", ("--port", str(free_port()))))
+    source = "bvh" if args.body.startswith("bvh") else "synthetic"
+    try:
+        with running_stack(bus, stack) as procs:
+            time.sleep(3.0)  # links up, servo in tracking
+            idle_event = threading.Event()
+            _, cpu_idle = measure_window(procs, args.idle_seconds, idle_event)
+            deadline = time.monotonic() + 10
+            while not control.matched() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            control.put(SourceControl(header=control.header(), action="start", source=source,
+                                      item=args.gesture if source == "synthetic" else ""))
+            time.sleep(1.5)  # the stream reaches sync, the arms leave the hold
+            _, cpu_gesture = measure_window(procs, args.seconds, rec.on)
+    finally:
+        bus.close()
+
+    res = analyse(rec, kin, args.latency_s)
+    lags = np.array([w.lag for hand in HANDS for w in res[hand][0]]) * 1e3
+    resid = np.concatenate([w.residual for hand in HANDS for w in res[hand][0]] or [np.zeros(0)]) * 1e3
+    overs = np.array([o for hand in HANDS for o in res[hand][1]]) * 1e3
+    print(f"body {args.body} at {args.body_rate_hz:g} Hz, sensor latency {args.latency_s * 1e3:.0f} ms, "
+          f"{len(rec.keypoints)} keypoints, {len(rec.states)} states")
+    print(f"{'hand':<12} {'windows':>7} {'lag p50 ms':>10} {'lag p95 ms':>10} {'resid p50 mm':>12} "
+          f"{'resid p95 mm':>12} {'stops':>5} {'overshoot max mm':>16}")
+    for hand in HANDS:
+        ws, ov = res[hand]
+        lg = np.array([w.lag for w in ws]) * 1e3
+        rs = np.concatenate([w.residual for w in ws]) * 1e3 if ws else np.zeros(0)
+        f = (lambda a, q: f"{np.percentile(a, q):.1f}" if a.size else "-")  # noqa: E731
+        print(f"{hand:<12} {len(ws):>7} {f(lg, 50):>10} {f(lg, 95):>10} {f(rs, 50):>12} {f(rs, 95):>12} "
+              f"{len(ov):>5} {(f'{max(ov) * 1e3:.1f}' if ov else '-'):>16}")
+    with rec.lock:
+        trace = np.array([(rec.cmd_stamp[k] - rec.kp_stamp[k]) / 1e6 for k in rec.cmd_stamp if k in rec.kp_stamp])
+    print("CPU per service, idle (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_idle.items()))
+    print("CPU per service, gesture (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_gesture.items()))
+
+    def pct(a: np.ndarray, q: float) -> str:
+        return f"{np.percentile(a, q):.1f}" if a.size else "nan"
+
+    print(f"BENCH lag lag_ms_p50={pct(lags, 50)} lag_ms_p95={pct(lags, 95)} residual_mm_p50={pct(resid, 50)} "
+          f"overshoot_mm_p95={pct(overs, 95)} trace_ms_p99={pct(trace, 99)} "
+          f"stack_cpu_idle={sum(cpu_idle.values()) / 100:.2f} stack_cpu_gesture={sum(cpu_gesture.values()) / 100:.2f} "
+          f"body_hz={args.body_rate_hz:g} windows={lags.size} stops={overs.size}")
+    return 0 if lags.size else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
