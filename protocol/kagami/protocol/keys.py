@@ -115,6 +115,11 @@ TOPICS: tuple[Topic, ...] = (
     Topic("human/head", m.HeadPose, "perception, `kagami replay`", "sync, console", "~20 Hz",
           "Operator head pan/tilt from the face tracker (Sec. VI).", pub=("perception", "recorder"),
           sub=("sync", "console")),
+    Topic("speech/audio", m.AudioChunk, "`kagami listen` (microphone or --wav), `kagami replay`", "speech",
+          "~20-50 chunks/s while listening",
+          "Operator audio for the recognizer: 16 kHz mono PCM int16 chunks, binary encoding (Sec. V); a stream "
+          "whose chunks leave a gap (start_sample) restarts its utterance.",
+          pub=("operator", "recorder"), sub=("speech",)),
     Topic("speech/utterance", m.Utterance, "console, `kagami say`, `kagami replay`", "speech", "on demand",
           "Operator text to parse.", delivery="command", pub=("console", "operator", "recorder"), sub=("speech",)),
     Topic("speech/command", m.SpeechCommand, "speech", "sync (nudges), console (parse shown)", "per utterance",
