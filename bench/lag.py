@@ -1,10 +1,10 @@
 """Motion lag as the operator feels it: how far the simulated robot's hand trails the human's.
 
 Starts the whole stack (sim as the robot, servo, retarget, sync, perception, console) as real
-processes on an isolated Zenoh bus on loopback. Perception starts with its body stream stopped:
-the *idle* window measures each service's CPU use. Then the bench starts the body source (the
-synthetic demonstrator, or a BVH clip with ``--body bvh:FILE``) through ``perception/control``
-and records, during the *gesture* window:
+processes on an isolated Zenoh bus on loopback, perception's body source (the synthetic
+demonstrator, or a BVH clip with ``--body bvh:FILE``) running from the start. Once the servo has
+been tracking for ``--settle-seconds`` (a reference gone stale while the stack started up is
+resumed, as an operator would), the bench records, during the *gesture* window:
 
 * the human's hands: every ``BodyKeypoints`` (noise-free sensor model), placed at the instant the
   person was there — the header stamp minus the sensor model's ``--latency-s`` — and mapped into
@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from kagami.protocol import BodyKeypoints, JointCommand, JointState, SourceControl
+from kagami.protocol import BodyKeypoints, JointCommand, JointState, ServoCommand, ServoStatus, SourceControl
 from kagami.robot import load_profile
 from kagami.robot.model import build_model
 from kagami.robot.scaling import build_maps
@@ -146,10 +146,88 @@ def analyse(rec: Recorder, kin: Kinematics, latency_s: float) -> dict[str, objec
     return out
 
 
+def record(args: argparse.Namespace) -> tuple[Recorder, dict[str, float], dict[str, float], list[str]]:
+    """Run the stack: the gesture window (body stream on from the start, as an operator standing in
+    front of the camera), then the idle window (the stream stopped through ``perception/control``,
+    the body part invalid, every service still ticking). Returns the recording, the CPU per
+    service of both windows (% of a core) and the servo modes seen during the gesture window."""
+    rec = Recorder()
+    bus = TestBus()
+    modes: list[str] = []
+    bus.node.subscribe("human/keypoints", BodyKeypoints, rec.on_keypoints)
+    bus.node.subscribe("robot/state", JointState, rec.on_state)
+    bus.node.subscribe("robot/command", JointCommand, rec.on_command)
+    last: list[str] = [""]
+
+    def on_status(m: ServoStatus) -> None:
+        last[0] = m.mode
+        if rec.on.is_set():
+            modes.append(f"{m.mode} ({m.reason})")
+
+    bus.node.subscribe("servo/status", ServoStatus, on_status)
+    control = bus.publisher("perception/control", SourceControl)
+    servo = bus.publisher("servo/command", ServoCommand)
+    extra = {s: shlex.split(getattr(args, f"{s}_args")) for s in ("sync", "retarget", "servo", "sim", "perception")}
+    stack: list[tuple[str, tuple[str, ...]]] = [
+        ("sim", tuple(extra["sim"])), ("servo", tuple(extra["servo"])), ("retarget", tuple(extra["retarget"])),
+        ("sync", tuple(extra["sync"])),
+        ("perception", ("--body", args.body, "--body-rate-hz", str(args.body_rate_hz), "--latency-s",
+                        str(args.latency_s), *(("--gesture", args.gesture) if args.gesture else ()),
+                        *extra["perception"]))]
+    if not args.no_console:
+        stack.append(("console", ("--port", str(free_port()))))
+    try:
+        with running_stack(bus, stack) as procs:
+            tracking_since = ready_by = time.monotonic()
+            ready_by += 30.0
+            while time.monotonic() < ready_by and time.monotonic() - tracking_since < args.settle_seconds:
+                time.sleep(0.5)  # links up, the servo tracking, the arms on the operator's
+                if last[0] != "tracking":
+                    tracking_since = time.monotonic()
+                if last[0] == "halted":  # a reference gone stale while the stack started: as an operator, resume
+                    servo.put(ServoCommand(header=servo.header(), action="resume", reason="bench/lag start-up"))
+            _, cpu_gesture = measure_window(procs, args.seconds, rec.on)
+            deadline = time.monotonic() + 10
+            while not control.matched() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            control.put(SourceControl(header=control.header(), action="stop"))
+            time.sleep(1.0)  # the body part times out in sync (0.5 s), the arms hold
+            _, cpu_idle = measure_window(procs, args.idle_seconds, threading.Event())
+    finally:
+        bus.close()
+    return rec, cpu_idle, cpu_gesture, modes
+
+
+def save(path: str, rec: Recorder) -> None:
+    """The raw recording as .npz (names are the same in every message of a stream)."""
+    kp_names = rec.keypoints[0][1] if rec.keypoints else ()
+    st_names = rec.states[0][1] if rec.states else ()
+    keys = [k for k in rec.cmd_stamp if k in rec.kp_stamp]
+    np.savez_compressed(
+        path, kp_t=np.array([k[0] for k in rec.keypoints], np.int64), kp_names=np.array(kp_names),
+        kp_pts=np.array([k[2] for k in rec.keypoints if k[1] == kp_names]).reshape(-1, len(kp_names), 3),
+        st_t=np.array([s[0] for s in rec.states], np.int64), st_names=np.array(st_names),
+        st_q=np.array([s[2] for s in rec.states if s[1] == st_names]).reshape(-1, len(st_names)),
+        trace_ns=np.array([rec.cmd_stamp[k] - rec.kp_stamp[k] for k in keys], np.int64))
+
+
+def load(path: str) -> Recorder:
+    """A recording written by :func:`save`."""
+    d = np.load(path)
+    rec = Recorder()
+    kn, sn = tuple(str(x) for x in d["kp_names"]), tuple(str(x) for x in d["st_names"])
+    rec.keypoints = [(int(t), kn, p) for t, p in zip(d["kp_t"], d["kp_pts"])]
+    rec.states = [(int(t), sn, q) for t, q in zip(d["st_t"], d["st_q"])]
+    rec.kp_stamp = {("trace", i): 0 for i in range(len(d["trace_ns"]))}
+    rec.cmd_stamp = {("trace", i): int(v) for i, v in enumerate(d["trace_ns"])}
+    return rec
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=30.0, help="gesture (measurement) window, s")
     parser.add_argument("--idle-seconds", type=float, default=6.0, help="idle window (body stream stopped), s")
+    parser.add_argument("--settle-seconds", type=float, default=4.0, help="before the gesture window, s")
     parser.add_argument("--body-rate-hz", type=float, default=14.0, help="perception's body stream rate (14 or 30)")
     parser.add_argument("--latency-s", type=float, default=0.03,
                         help="perception sensor model latency: frames show the person this long ago (s)")
@@ -157,40 +235,22 @@ def main() -> int:
     parser.add_argument("--gesture", default="", help="synthetic: one gesture (empty: the demonstrator's cycle)")
     parser.add_argument("--profile", default="talos")
     parser.add_argument("--no-console", action="store_true", help="leave the console out of the stack")
+    parser.add_argument("--save", default="", help="also write the raw recording to this .npz")
+    parser.add_argument("--load", default="", help="analyse a recording written by --save (no stack)")
     for svc in ("sync", "retarget", "servo", "sim", "perception"):
         parser.add_argument(f"--{svc}-args", default="", help=f"extra options of {svc} (one string)")
     args = parser.parse_args()
 
     kin = Kinematics(args.profile)
-    bus = TestBus()
-    rec = Recorder()
-    bus.node.subscribe("human/keypoints", BodyKeypoints, rec.on_keypoints)
-    bus.node.subscribe("robot/state", JointState, rec.on_state)
-    bus.node.subscribe("robot/command", JointCommand, rec.on_command)
-    control = bus.publisher("perception/control", SourceControl)
-    extra = {s: shlex.split(getattr(args, f"{s}_args")) for s in ("sync", "retarget", "servo", "sim", "perception")}
-    stack: list[tuple[str, tuple[str, ...]]] = [
-        ("sim", tuple(extra["sim"])), ("servo", tuple(extra["servo"])), ("retarget", tuple(extra["retarget"])),
-        ("sync", tuple(extra["sync"])),
-        ("perception", ("--body", args.body, "--body-rate-hz", str(args.body_rate_hz), "--latency-s",
-                        str(args.latency_s), "--autostart", "false", *extra["perception"]))]
-    if not args.no_console:
-        stack.append(("console", ("--port", str(free_port()))))
-    source = "bvh" if args.body.startswith("bvh") else "synthetic"
-    try:
-        with running_stack(bus, stack) as procs:
-            time.sleep(3.0)  # links up, servo in tracking
-            idle_event = threading.Event()
-            _, cpu_idle = measure_window(procs, args.idle_seconds, idle_event)
-            deadline = time.monotonic() + 10
-            while not control.matched() and time.monotonic() < deadline:
-                time.sleep(0.05)
-            control.put(SourceControl(header=control.header(), action="start", source=source,
-                                      item=args.gesture if source == "synthetic" else ""))
-            time.sleep(1.5)  # the stream reaches sync, the arms leave the hold
-            _, cpu_gesture = measure_window(procs, args.seconds, rec.on)
-    finally:
-        bus.close()
+    modes: list[str] = []
+    cpu_idle: dict[str, float] = {}
+    cpu_gesture: dict[str, float] = {}
+    if args.load:
+        rec = load(args.load)
+    else:
+        rec, cpu_idle, cpu_gesture, modes = record(args)
+        if args.save:
+            save(args.save, rec)
 
     res = analyse(rec, kin, args.latency_s)
     lags = np.array([w.lag for hand in HANDS for w in res[hand][0]]) * 1e3
@@ -209,8 +269,15 @@ def main() -> int:
               f"{len(ov):>5} {(f'{max(ov) * 1e3:.1f}' if ov else '-'):>16}")
     with rec.lock:
         trace = np.array([(rec.cmd_stamp[k] - rec.kp_stamp[k]) / 1e6 for k in rec.cmd_stamp if k in rec.kp_stamp])
-    print("CPU per service, idle (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_idle.items()))
-    print("CPU per service, gesture (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_gesture.items()))
+    left = sorted({m for m in modes if not m.startswith("tracking")})
+    state_hz = len(rec.states) / args.seconds if not args.load else float("nan")
+    if state_hz < 150:
+        print(f"WARNING: robot/state came at {state_hz:.0f} Hz (200 expected): the machine is starved", file=sys.stderr)
+    if left:
+        print(f"WARNING: the servo left tracking during the gesture window: {'; '.join(left)}", file=sys.stderr)
+    if cpu_idle:
+        print("CPU per service, idle (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_idle.items()))
+        print("CPU per service, gesture (% of a core): " + ", ".join(f"{k} {v:.0f}" for k, v in cpu_gesture.items()))
 
     def pct(a: np.ndarray, q: float) -> str:
         return f"{np.percentile(a, q):.1f}" if a.size else "nan"
@@ -218,8 +285,8 @@ def main() -> int:
     print(f"BENCH lag lag_ms_p50={pct(lags, 50)} lag_ms_p95={pct(lags, 95)} residual_mm_p50={pct(resid, 50)} "
           f"overshoot_mm_p95={pct(overs, 95)} trace_ms_p99={pct(trace, 99)} "
           f"stack_cpu_idle={sum(cpu_idle.values()) / 100:.2f} stack_cpu_gesture={sum(cpu_gesture.values()) / 100:.2f} "
-          f"body_hz={args.body_rate_hz:g} windows={lags.size} stops={overs.size}")
-    return 0 if lags.size else 1
+          f"body_hz={args.body_rate_hz:g} windows={lags.size} stops={overs.size} servo_left_tracking={len(left)} state_hz={state_hz:.0f}")
+    return 0 if lags.size and not left and not state_hz < 150 else 1
 
 
 if __name__ == "__main__":
