@@ -2,7 +2,8 @@
 
 Buffers BodyKeypoints (~14 Hz), HeadPose (~20 Hz) and speech nudges (asynchronous), each mapped
 to the local clock, and builds a TaskFrame for the target time ``now - delay`` (slightly in the
-past, so targets are interpolated rather than extrapolated), with desired velocities v_d from
+past, so targets are interpolated rather than extrapolated; with ``--predict``, the body part is
+predicted for ``now + lead`` by :mod:`.predict`), with desired velocities v_d from
 the interpolant, validity flags per stream, accumulated nudges and the speech selection.
 No Zenoh here: the service feeds messages and receive times in and publishes what comes out.
 """
@@ -20,6 +21,7 @@ from kagami.protocol import (BodyKeypoints, DescriptorTarget, EStopSpec, Header,
 from .clock import ClockMode
 from .interpolate import Interpolated
 from .nudges import NudgeAccumulator
+from .predict import PredictSettings
 from .stream import Stream, StreamSettings
 
 MAX_DESCRIPTORS = 64
@@ -57,6 +59,31 @@ class SyncSettings:
         "help": "longest accumulated nudge offset per descriptor (m)"})
     nudge_descriptors: tuple[str, ...] = field(default=("left_wrist", "right_wrist"), metadata={
         "help": "descriptors speech may nudge"})
+    predict: bool = field(default=False, metadata={
+        "help": "build the body part for now + predict-lead by a per-keypoint polynomial fit (bounded; "
+                "falls back to now - delay on irregular streams) instead of interpolating at now - delay"})
+    predict_lead_s: float = field(default=0.0, metadata={
+        "help": "with --predict: target time = now + lead (s; > 0 cancels part of the downstream delay)"})
+    predict_horizon_s: float = field(default=0.15, metadata={
+        "help": "with --predict: longest prediction past the newest sample before holding (s)"})
+    predict_max_speed_mps: float = field(default=2.0, metadata={
+        "help": "with --predict: bound on a predicted keypoint's speed and on its displacement per second "
+                "ahead (m/s)"})
+    predict_samples: int = field(default=4, metadata={
+        "help": "with --predict: samples in the fit"})
+    predict_order: int = field(default=2, metadata={
+        "help": "with --predict: degree of the fit (2: constant acceleration, 1: constant velocity)"})
+    predict_jitter: float = field(default=0.5, metadata={
+        "help": "with --predict: fall back when the fitted samples' intervals differ from their median by "
+                "more than this fraction"})
+
+    @property
+    def predictor(self) -> PredictSettings | None:
+        """The predictor's settings, None when prediction is off."""
+        if not self.predict:
+            return None
+        return PredictSettings(horizon_s=self.predict_horizon_s, max_speed_mps=self.predict_max_speed_mps,
+                               samples=self.predict_samples, order=self.predict_order, jitter=self.predict_jitter)
 
     @property
     def delay_ns(self) -> int:
@@ -128,6 +155,10 @@ class Synchronizer:
             raise ValueError("delay and extrapolation limit must not be negative")
         self.settings = s
         self.delay_ns = s.delay_ns
+        if s.predict_lead_s < 0:
+            raise ValueError("the prediction lead must not be negative")
+        self.predictor = s.predictor
+        self.lead_ns = _ns(s.predict_lead_s)
         self.body = Stream(StreamSettings("body", s.body_timeout_ns, s.max_extrapolation_ns, s.buffer_size, s.clock,
                                           s.clock_tolerance_ns))
         self.head = Stream(StreamSettings("head", s.head_timeout_ns, s.max_extrapolation_ns, s.buffer_size, s.clock,
@@ -185,9 +216,14 @@ class Synchronizer:
         self.counts["nudges_cleared"] += 1
 
     def build(self, now_ns: int) -> BuiltFrame:
-        """The frame for target time ``now - delay``."""
-        target = max(now_ns - self.delay_ns, 0)
-        body = self.body.at(target, now_ns)
+        """The frame for target time ``now - delay`` (with prediction: ``now + lead``, the body
+        predicted, or interpolated at ``now - delay`` while its stream is irregular)."""
+        if self.predictor is None:
+            target = max(now_ns - self.delay_ns, 0)
+            body = self.body.at(target, now_ns)
+        else:
+            target = now_ns + self.lead_ns
+            body = self.body.predicted(target, now_ns, self.predictor, max(now_ns - self.delay_ns, 0))
         head = self.head.at(target, now_ns)
         origin = body.newest.tag if body is not None else head.newest.tag if head is not None else None
         frame = BuiltFrame(target_ns=target, origin=origin, body=body, head=head, nudges=self.nudges.offsets(now_ns),

@@ -28,7 +28,7 @@ class SyncConfig:
 
 
 POSITIVE = ("rate_hz", "body_timeout_s", "head_timeout_s", "max_nudge_offset_m")
-NOT_NEGATIVE = ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s")
+NOT_NEGATIVE = ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s", "predict_lead_s")
 
 
 def settings(cfg: SyncConfig) -> SyncSettings:
@@ -40,6 +40,11 @@ def settings(cfg: SyncConfig) -> SyncSettings:
     for name in NOT_NEGATIVE:
         if values[name] < 0:
             raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {values[name]}")
+    if cfg.core.predict:
+        try:
+            cfg.core.predictor  # noqa: B018 -- validates the --predict-* options
+        except ValueError as exc:
+            raise ValueError(f"--predict-*: {exc}") from None
     return cfg.core
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from .clock import ClockMapper, ClockMode
 from .interpolate import Interpolated, Sample, interpolate
 from .ordering import ACCEPTED, LastSeen, classify
+from .predict import PredictSettings, predict
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,22 @@ class Stream:
         if not self.valid(now_ns):
             return None
         return interpolate(self.buffer, target_ns, self.settings.max_extrapolation_ns)
+
+    def predicted(self, target_ns: int, now_ns: int, settings: PredictSettings, fallback_ns: int
+                  ) -> Interpolated | None:
+        """The stream predicted at ``target_ns`` (:func:`.predict.predict`), or interpolated at
+        ``fallback_ns`` while it is too irregular to predict (counted in ``predict_fallbacks``);
+        None while it is empty or silent."""
+        if not self.valid(now_ns):
+            return None
+        if target_ns <= self.buffer[-1].t_ns:
+            return interpolate(self.buffer, target_ns, self.settings.max_extrapolation_ns)
+        out = predict(self.buffer, target_ns, settings)
+        if out is None:
+            self.counts["predict_fallbacks"] += 1
+            return interpolate(self.buffer, fallback_ns, self.settings.max_extrapolation_ns)
+        self.counts["predicted"] += 1
+        return out
 
     def counters(self) -> dict[str, int]:
         out = {f"{self.settings.name}_{k}": v for k, v in self.counts.items()}

@@ -1,0 +1,104 @@
+"""Prediction of a keypoint stream past its newest sample (issue 20: predict rather than wait).
+
+Sync's default builds frames for ``now − delay`` (0.1 s) so every target is *interpolated*
+between two samples (:mod:`.interpolate`); the robot's hand then trails the human's by that delay
+on top of the sensor's and the servo's. With prediction on, the body part of a frame is built for
+``now + lead`` instead: each keypoint's last ``samples`` samples are fitted by least squares with a
+polynomial of degree ``order`` in time (2: constant acceleration over the fit window; 1: constant
+velocity), and the fit is evaluated at the target time, its derivative giving the desired velocity
+v_d (paper Eqs. 1–5). Bounds keep a prediction from running away:
+
+* **horizon**: at most ``horizon_s`` past the newest sample; beyond it the prediction holds the
+  value at the horizon with velocity 0 (as :func:`.interpolate._extrapolate` does);
+* **speed**: the predicted velocity is scaled down to ``max_speed_mps`` per keypoint (3-D norm),
+  and the displacement from the fit's value at the newest sample to the prediction is at most
+  ``max_speed_mps × ahead`` — a polynomial that curls up at a stop cannot fling the hand away;
+* **regular streams only**: :func:`predict` returns None — the caller falls back to today's
+  interpolation at ``now − delay`` — while fewer than ``samples`` samples are buffered, the
+  intervals between them differ from their median by more than ``jitter`` (a fraction), or the
+  median interval exceeds ``max_interval_s`` (a dropout-ridden stream is not predicted).
+
+A keypoint missing (NaN) in any fitted sample is NaN in the result (the caller omits it, retarget
+holds it), as in :mod:`.interpolate`. Pure numpy, no Zenoh.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .interpolate import Interpolated, Sample
+
+
+@dataclass(frozen=True)
+class PredictSettings:
+    """The predictor's bounds (see the module docstring); sync's ``--predict-*`` options."""
+
+    horizon_s: float = 0.15
+    max_speed_mps: float = 2.0
+    samples: int = 4
+    order: int = 2
+    jitter: float = 0.5
+    max_interval_s: float = 0.12
+
+    def __post_init__(self) -> None:
+        if self.order not in (1, 2):
+            raise ValueError(f"prediction order must be 1 or 2, got {self.order}")
+        if self.samples < self.order + 1:
+            raise ValueError(f"a degree-{self.order} fit needs at least {self.order + 1} samples, got {self.samples}")
+        for name in ("horizon_s", "max_speed_mps", "jitter", "max_interval_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"prediction {name} must be positive, got {getattr(self, name)}")
+
+
+def regular(t_s: np.ndarray, s: PredictSettings) -> bool:
+    """Whether sample times ``t_s`` (increasing, s) are regular enough to predict from."""
+    d = np.diff(t_s)
+    med = float(np.median(d))
+    return 0.0 < med <= s.max_interval_s and bool(np.all(np.abs(d - med) <= s.jitter * med))
+
+
+def fit_basis(t_s: np.ndarray, order: int) -> np.ndarray:
+    """The least-squares operator C (order+1 × n): coefficients c = C @ values of the polynomial
+    c_0 + c_1 t + c_2 t² closest to the values at times ``t_s``."""
+    a = np.vander(t_s, order + 1, increasing=True)
+    return np.linalg.pinv(a)
+
+
+def predict(samples: Sequence[Sample], target_ns: int, s: PredictSettings) -> Interpolated | None:
+    """The keypoints at ``target_ns`` (past the newest sample) predicted from the newest
+    ``s.samples`` samples, or None when the stream is not regular enough (fall back)."""
+    if len(samples) < s.samples:
+        return None
+    window = list(samples)[-s.samples:]
+    newest = window[-1]
+    t = np.array([(x.t_ns - newest.t_ns) / 1e9 for x in window])
+    if not regular(t, s):
+        return None
+    names = newest.names
+    values = np.stack([x.aligned(names)[0] for x in window])  # n x rows x cols
+    coef = np.tensordot(fit_basis(t, s.order), values, axes=(1, 0))  # (order+1) x rows x cols
+    ahead = (target_ns - newest.t_ns) / 1e9
+    h = min(max(ahead, 0.0), s.horizon_s)
+    powers = h ** np.arange(s.order + 1)
+    dpowers = np.arange(s.order + 1) * np.concatenate([[0.0], powers[:-1]])
+    pos = np.tensordot(powers, coef, axes=(0, 0))
+    vel = np.tensordot(dpowers, coef, axes=(0, 0))
+    pos, vel = bound_speed(coef[0], pos, vel, h, s.max_speed_mps)
+    if ahead > s.horizon_s:
+        vel = np.zeros_like(vel)  # held at the horizon
+    return Interpolated(names, pos, vel, newest.weights, ahead > 0, newest)
+
+
+def bound_speed(base: np.ndarray, pos: np.ndarray, vel: np.ndarray, ahead_s: float, max_speed: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Scale each row's velocity to at most ``max_speed`` and its displacement from ``base`` (the
+    fit at the newest sample) to at most ``max_speed × ahead_s`` (rows: 3-D points or any vector)."""
+    speed = np.linalg.norm(vel, axis=-1, keepdims=True)
+    vel = vel * np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
+    d = pos - base
+    dist = np.linalg.norm(d, axis=-1, keepdims=True)
+    reach = max_speed * ahead_s
+    return base + d * np.minimum(1.0, reach / np.maximum(dist, 1e-12)), vel
