@@ -31,6 +31,23 @@ def test_window_lags_give_back_a_pure_delay(lag: float) -> None:
     assert max(float(w.residual.max()) for w in lags) < 1e-3
 
 
+def test_a_lag_outside_the_search_range_gives_no_window() -> None:
+    grid = np.arange(0.0, 12.0, DT)
+    assert window_lags(grid, hand(grid), hand(grid - 0.7), max_lag_s=0.5) == []
+    assert len(window_lags(grid, hand(grid), hand(grid - 0.7), max_lag_s=0.9)) >= 10
+
+
+def test_windows_outside_the_valid_mask_are_left_out() -> None:
+    grid = np.arange(0.0, 12.0, DT)
+    h, r = hand(grid), hand(grid - 0.1)
+    r[(grid > 5.0) & (grid < 7.0)] = 0.0  # the robot not tracking here: garbage
+    valid = ~((grid > 5.0) & (grid < 7.0))
+    lags = window_lags(grid, h, r, valid=valid)
+    assert len(lags) >= 6 and np.allclose([w.lag for w in lags], 0.1, atol=0.5e-3)
+    assert all(w.start + 2.0 <= 5.0 or w.start - 0.5 >= 7.0 for w in lags)
+    assert len(window_lags(grid, h, r)) > len(lags)  # without the mask, the garbage windows count
+
+
 def test_residual_is_the_distance_left_after_the_shift() -> None:
     grid = np.arange(0.0, 10.0, DT)
     offset = np.array([0.0, 0.02, 0.0])  # the robot's hand 20 mm beside the target, 0.1 s late

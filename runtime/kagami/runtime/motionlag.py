@@ -103,10 +103,13 @@ class WindowLag:
 
 def window_lags(grid: np.ndarray, h: np.ndarray, r: np.ndarray, *, window_s: float = 2.0, hop_s: float = 0.5,
                 min_lag_s: float = -0.2, max_lag_s: float = 0.5, min_motion_m: float = 0.02,
-                min_correlation: float = 0.5) -> list[WindowLag]:
+                min_correlation: float = 0.5, valid: np.ndarray | None = None) -> list[WindowLag]:
     """Lags over sliding windows of a uniform ``grid`` on which both ``h`` and ``r`` (n x 3) are
     sampled. A window is skipped when the human's hand moves less than ``min_motion_m`` (RMS
-    distance from its mean) or the peak correlation is below ``min_correlation``."""
+    distance from its mean), the peak correlation is below ``min_correlation``, or the best shift
+    lies on the edge of [``min_lag_s``, ``max_lag_s``] (the true lag is outside the search), or
+    ``valid`` (a mask on the grid, e.g. "the robot was tracking") is False anywhere the window's
+    samples or its shifted human samples lie."""
     dt = float(grid[1] - grid[0])
     lo, hi = int(np.floor(min_lag_s / dt)), int(np.ceil(max_lag_s / dt))
     w, hop = int(round(window_s / dt)), max(int(round(hop_s / dt)), 1)
@@ -115,11 +118,14 @@ def window_lags(grid: np.ndarray, h: np.ndarray, r: np.ndarray, *, window_s: flo
     while start + w <= len(grid) and start - hi >= 0 and start + w - lo <= len(grid):
         rw = r[start:start + w]
         hw = h[start - hi:start + w - lo]
+        if valid is not None and not valid[start - hi:start + w - lo].all():
+            start += hop
+            continue
         motion = h[start:start + w]
         spread = float(np.sqrt(((motion - motion.mean(axis=0)) ** 2).sum(axis=1).mean()))
         if spread >= min_motion_m:
             lag, corr = best_shift(hw, rw, dt, lo, hi)
-            if corr >= min_correlation:
+            if corr >= min_correlation and lo * dt < lag < hi * dt:  # a peak at the search edge is no peak
                 shifted = resample(grid, h, grid[start:start + w] - lag)
                 out.append(WindowLag(float(grid[start]), lag, corr, np.linalg.norm(rw - shifted, axis=1)))
         start += hop
