@@ -139,7 +139,8 @@ def tracking_mask(grid: np.ndarray, modes: list[tuple[int, str, str]], since_s: 
     return ok & (grid - began >= since_s)
 
 
-def analyse(rec: Recorder, kin: Kinematics, latency_s: float, since_s: float = 1.5) -> dict[str, object]:
+def analyse(rec: Recorder, kin: Kinematics, latency_s: float, since_s: float = 1.5,
+            min_correlation: float = 0.99) -> dict[str, object]:
     """Per hand: window lags, residuals and stop overshoots, over the time the servo tracked."""
     with rec.lock:
         kps, states, modes = list(rec.keypoints), list(rec.states), list(rec.modes)
@@ -162,7 +163,7 @@ def analyse(rec: Recorder, kin: Kinematics, latency_s: float, since_s: float = 1
         h = natural_spline(t_h, p_h, grid)
         r = resample(t_r, np.array([x[hand] for x in robot]), grid)
         valid = tracking_mask(grid, modes, since_s)
-        lags = window_lags(grid, h, r, valid=valid)
+        lags = window_lags(grid, h, r, valid=valid, min_correlation=min_correlation)
         stops = [st for st in motion_stops(grid, h)
                  if valid[int(np.searchsorted(grid, st.t)):int(np.searchsorted(grid, st.t + 0.5))].all()]
         overs = [overshoot(grid, r, st) for st in stops]
@@ -271,6 +272,9 @@ def main() -> int:
     parser.add_argument("--gesture", default="", help="synthetic: one gesture (empty: the demonstrator's cycle)")
     parser.add_argument("--profile", default="talos")
     parser.add_argument("--no-console", action="store_true", help="leave the console out of the stack")
+    parser.add_argument("--min-correlation", type=float, default=0.99,
+                        help="windows whose best shift correlates less are left out: the robot did not follow the "
+                             "shape there (hands kept apart by the collision guard, a joint at its limit)")
     parser.add_argument("--save", default="", help="also write the raw recording to this .npz")
     parser.add_argument("--load", default="", help="analyse a recording written by --save (no stack)")
     for svc in ("sync", "retarget", "servo", "sim", "perception"):
@@ -288,7 +292,7 @@ def main() -> int:
         if args.save:
             save(args.save, rec)
 
-    res = analyse(rec, kin, args.latency_s)
+    res = analyse(rec, kin, args.latency_s, min_correlation=args.min_correlation)
     lags = np.array([w.lag for hand in HANDS for w in res[hand][0]]) * 1e3
     resid = np.concatenate([w.residual for hand in HANDS for w in res[hand][0]] or [np.zeros(0)]) * 1e3
     overs = np.array([o for hand in HANDS for o in res[hand][1]]) * 1e3
