@@ -39,10 +39,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from kagami.protocol import BodyKeypoints, JointCommand, JointState, ServoCommand, ServoStatus, SourceControl
+from kagami.protocol import BodyKeypoints, Header, JointCommand, JointState, ServoCommand, ServoStatus, SourceControl
 from kagami.robot import load_profile
 from kagami.robot.model import build_model
 from kagami.robot.scaling import build_maps
+from kagami.sync.core import Synchronizer
 from kagami.runtime.motionlag import motion_stops, natural_spline, overshoot, resample, window_lags
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test support package
@@ -149,12 +150,7 @@ def analyse(rec: Recorder, kin: Kinematics, latency_s: float, since_s: float = 1
     robot = [kin.hands(n, q) for _, n, q in states]
     out: dict[str, object] = {}
     for hand in HANDS:
-        rows = [((stamp / 1e9) - latency_s, kin.human_target(hand, names, pts)) for stamp, names, pts in kps]
-        rows = [(t, p) for t, p in rows if p is not None]
-        rows.sort(key=lambda r: r[0])
-        t_h = np.array([t for t, _ in rows])
-        keep = np.concatenate([[True], np.diff(t_h) > 0]) if len(t_h) else np.array([], bool)
-        t_h, p_h = t_h[keep], np.array([p for _, p in rows])[keep]
+        t_h, p_h = _human(kps, kin, hand, latency_s)
         if len(t_h) < 4 or len(t_r) < 4:
             out[hand] = ([], [])
             continue
@@ -169,6 +165,59 @@ def analyse(rec: Recorder, kin: Kinematics, latency_s: float, since_s: float = 1
         overs = [overshoot(grid, r, st) for st in stops]
         out[hand] = (lags, [o for o in overs if np.isfinite(o)])
     return out
+
+
+def replay_sync(rec: Recorder, kin: Kinematics, latency_s: float, sync_argv: list[str]) -> dict[str, object]:
+    """Sync alone, deterministic: the recorded keypoints fed to a :class:`Synchronizer` (options
+    as ``--sync-args``) at their stamps, a frame built every 5 ms, each hand's frame target (scaled
+    as retarget does) against the human's. The lag sync itself adds, without load or servo."""
+    from kagami.runtime.config import parse  # the service's own option parsing
+    from kagami.sync.service import SyncConfig, settings
+
+    sync = Synchronizer(settings(parse(SyncConfig, sync_argv, env={})))
+    kps = sorted(rec.keypoints, key=lambda k: k[0])
+    if len(kps) < 8:
+        return {h: ([], []) for h in HANDS}
+    seq = 0
+    out_t: list[float] = []
+    out_p: dict[str, list[np.ndarray]] = {h: [] for h in HANDS}
+    i = 0
+    for now in range(kps[0][0], kps[-1][0], int(DT * 1e9)):
+        while i < len(kps) and kps[i][0] <= now:
+            stamp, names, pts = kps[i]
+            msg = BodyKeypoints(header=Header(source="perception", seq=seq, stamp_ns=stamp, wall_ns=stamp),
+                                names=list(names), points=pts.tolist(), confidence=[1.0] * len(names))
+            sync.on_keypoints(msg, stamp, stamp)
+            seq += 1
+            i += 1
+        built = sync.build(now)
+        if built.body is None:
+            continue
+        names = tuple(built.body.names)
+        targets = {h: kin.human_target(h, names, built.body.values) for h in HANDS}
+        if all(v is not None and np.isfinite(v).all() for v in targets.values()):
+            out_t.append(now / 1e9)
+            for h in HANDS:
+                out_p[h].append(targets[h])
+    res: dict[str, object] = {}
+    t_f = np.array(out_t)
+    for hand in HANDS:
+        t_h, p_h = _human(kps, kin, hand, latency_s)
+        grid = np.arange(max(t_h[0], t_f[0]), min(t_h[-1], t_f[-1]), DT)
+        h = natural_spline(t_h, p_h, grid)
+        r = resample(t_f, np.array(out_p[hand]), grid)
+        lags = window_lags(grid, h, r)
+        res[hand] = (lags, [o for o in (overshoot(grid, r, st) for st in motion_stops(grid, h)) if np.isfinite(o)])
+    return res
+
+
+def _human(kps: list, kin: Kinematics, hand: str, latency_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The human's hand target p_r at the instants the person was there (stamp − sensor latency)."""
+    rows = [((stamp / 1e9) - latency_s, kin.human_target(hand, names, pts)) for stamp, names, pts in kps]
+    rows = sorted(((t, p) for t, p in rows if p is not None), key=lambda r: r[0])
+    t_h = np.array([t for t, _ in rows])
+    keep = np.concatenate([[True], np.diff(t_h) > 0]) if len(t_h) else np.array([], bool)
+    return t_h[keep], np.array([p for _, p in rows])[keep]
 
 
 def record(args: argparse.Namespace) -> tuple[Recorder, dict[str, float], dict[str, float], list[str]]:
@@ -293,6 +342,10 @@ def main() -> int:
             save(args.save, rec)
 
     res = analyse(rec, kin, args.latency_s, min_correlation=args.min_correlation)
+    rep = replay_sync(rec, kin, args.latency_s, shlex.split(args.sync_args))
+    rl = np.array([w.lag for hand in HANDS for w in rep[hand][0]]) * 1e3
+    rr = np.concatenate([w.residual for hand in HANDS for w in rep[hand][0]] or [np.zeros(0)]) * 1e3
+    ro = np.array([o for hand in HANDS for o in rep[hand][1]]) * 1e3
     lags = np.array([w.lag for hand in HANDS for w in res[hand][0]]) * 1e3
     resid = np.concatenate([w.residual for hand in HANDS for w in res[hand][0]] or [np.zeros(0)]) * 1e3
     overs = np.array([o for hand in HANDS for o in res[hand][1]]) * 1e3
@@ -327,6 +380,8 @@ def main() -> int:
     def pct(a: np.ndarray, q: float) -> str:
         return f"{np.percentile(a, q):.1f}" if a.size else "nan"
 
+    print(f"sync alone, replayed ({args.sync_args or 'defaults'}): lag p50 {pct(rl, 50)} ms, p95 {pct(rl, 95)} ms, "
+          f"residual p50 {pct(rr, 50)} mm, p95 {pct(rr, 95)} mm, overshoot p95 {pct(ro, 95)} mm ({rl.size} windows)")
     print(f"BENCH lag lag_ms_p50={pct(lags, 50)} lag_ms_p95={pct(lags, 95)} residual_mm_p50={pct(resid, 50)} "
           f"overshoot_mm_p95={pct(overs, 95)} trace_ms_p99={pct(trace, 99)} "
           f"stack_cpu_idle={sum(cpu_idle.values()) / 100:.2f} stack_cpu_gesture={sum(cpu_gesture.values()) / 100:.2f} "
