@@ -3,7 +3,8 @@
 Subscribes ``human/keypoints`` (BodyKeypoints, ~14 Hz), ``human/head`` (HeadPose, ~20 Hz) and
 ``speech/command`` (SpeechCommand: nudges; stop / e-stop / reset clear them) and ``servo/command``
 (ServoCommand from any source: stop / estop / reset clear the nudges too), and publishes a
-TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``.
+TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``
+(with ``--predict``: the body predicted for ``now + lead``, :mod:`.predict`).
 The frame's ``header.origin`` is the trace of the newest keypoints it used.
 """
 
