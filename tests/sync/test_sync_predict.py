@@ -95,8 +95,10 @@ def test_irregular_streams_are_not_predicted() -> None:
     assert predict(samples(gap), gap[-1] + 10 * MS, s) is None
     slow = regular_times(period=200 * MS)  # a 5 Hz stream (dropouts): too sparse to extrapolate
     assert predict(samples(slow), slow[-1] + 10 * MS, s) is None
-    jittered = [T0, T0 + 60 * MS, T0 + 140 * MS, T0 + 205 * MS]  # ordinary jitter is fine
-    assert regular((np.array(jittered) - T0) / 1e9, s)
+    uneven = [T0, T0 + 60 * MS, T0 + 150 * MS, T0 + 158 * MS, T0 + 230 * MS]  # a late frame, the next close behind
+    assert regular((np.array(uneven) - T0) / 1e9, s)
+    out = predict(samples(uneven), uneven[-1] + 50 * MS, PredictSettings(max_speed_mps=10.0))
+    assert out is not None and np.allclose(out.values, quadratic((uneven[-1] + 50 * MS - T0) / 1e9), atol=1e-9)
 
 
 def test_a_keypoint_missing_from_a_fitted_sample_is_omitted() -> None:
@@ -109,7 +111,7 @@ def test_a_keypoint_missing_from_a_fitted_sample_is_omitted() -> None:
 
 
 @pytest.mark.parametrize("kwargs", [dict(order=3), dict(order=2, samples=2), dict(horizon_s=0.0),
-                                    dict(max_speed_mps=-1.0), dict(jitter=0.0)])
+                                    dict(max_speed_mps=-1.0), dict(max_gap_s=0.0)])
 def test_bad_settings_are_refused(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         PredictSettings(**kwargs)

@@ -73,9 +73,9 @@ class SyncSettings:
         "help": "with --predict: samples in the fit"})
     predict_order: int = field(default=2, metadata={
         "help": "with --predict: degree of the fit (2: constant acceleration, 1: constant velocity)"})
-    predict_jitter: float = field(default=0.5, metadata={
-        "help": "with --predict: fall back when the fitted samples' intervals differ from their median by "
-                "more than this fraction"})
+    predict_max_gap_s: float = field(default=0.12, metadata={
+        "help": "with --predict: fall back to now - delay while an interval between the fitted samples "
+                "exceeds this (s; a lost frame at 14 Hz)"})
 
     @property
     def predictor(self) -> PredictSettings | None:
@@ -83,7 +83,8 @@ class SyncSettings:
         if not self.predict:
             return None
         return PredictSettings(horizon_s=self.predict_horizon_s, max_speed_mps=self.predict_max_speed_mps,
-                               samples=self.predict_samples, order=self.predict_order, jitter=self.predict_jitter)
+                               samples=self.predict_samples, order=self.predict_order,
+                               max_gap_s=self.predict_max_gap_s)
 
     @property
     def delay_ns(self) -> int:

@@ -14,9 +14,10 @@ v_d (paper Eqs. 1–5). Bounds keep a prediction from running away:
   and the displacement from the fit's value at the newest sample to the prediction is at most
   ``max_speed_mps × ahead`` — a polynomial that curls up at a stop cannot fling the hand away;
 * **regular streams only**: :func:`predict` returns None — the caller falls back to today's
-  interpolation at ``now − delay`` — while fewer than ``samples`` samples are buffered, the
-  intervals between them differ from their median by more than ``jitter`` (a fraction), or the
-  median interval exceeds ``max_interval_s`` (a dropout-ridden stream is not predicted).
+  interpolation at ``now − delay`` — while fewer than ``samples`` samples are buffered or an
+  interval between the fitted samples exceeds ``max_gap_s`` (a lost frame at 14 Hz; a stream with
+  dropouts is not predicted). Uneven spacing alone is no reason: the fit uses each sample's own
+  stamp (a loaded publisher's late frame and the next one close behind it are both real samples).
 
 A keypoint missing (NaN) in any fitted sample is NaN in the result (the caller omits it, retarget
 holds it), as in :mod:`.interpolate`. Pure numpy, no Zenoh.
@@ -40,15 +41,14 @@ class PredictSettings:
     max_speed_mps: float = 2.0
     samples: int = 4
     order: int = 2
-    jitter: float = 0.5
-    max_interval_s: float = 0.12
+    max_gap_s: float = 0.12
 
     def __post_init__(self) -> None:
         if self.order not in (1, 2):
             raise ValueError(f"prediction order must be 1 or 2, got {self.order}")
         if self.samples < self.order + 1:
             raise ValueError(f"a degree-{self.order} fit needs at least {self.order + 1} samples, got {self.samples}")
-        for name in ("horizon_s", "max_speed_mps", "jitter", "max_interval_s"):
+        for name in ("horizon_s", "max_speed_mps", "max_gap_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"prediction {name} must be positive, got {getattr(self, name)}")
 
@@ -56,8 +56,7 @@ class PredictSettings:
 def regular(t_s: np.ndarray, s: PredictSettings) -> bool:
     """Whether sample times ``t_s`` (increasing, s) are regular enough to predict from."""
     d = np.diff(t_s)
-    med = float(np.median(d))
-    return 0.0 < med <= s.max_interval_s and bool(np.all(np.abs(d - med) <= s.jitter * med))
+    return bool(np.all(d > 0) and np.all(d <= s.max_gap_s))
 
 
 def fit_basis(t_s: np.ndarray, order: int) -> np.ndarray:
