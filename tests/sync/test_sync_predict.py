@@ -158,3 +158,26 @@ def test_prediction_is_off_by_default_and_its_options_are_validated() -> None:
         settings(SyncConfig(core=SyncSettings(predict=True, predict_order=5)))
     with pytest.raises(ValueError, match="--predict-lead-s"):
         settings(SyncConfig(core=SyncSettings(predict=True, predict_lead_s=-0.1)))
+
+
+def test_a_new_sample_is_cross_faded_in_without_a_step() -> None:
+    def wave(t: float) -> np.ndarray:  # not a polynomial: each new sample changes the fit
+        return np.array([[0.2 * np.sin(2 * np.pi * 1.5 * t), 0.0, 1.0], [0.0, 0.1 * np.cos(5.0 * t), 0.9]])
+    times = regular_times(7)
+    ss = samples(times, wave)
+    lead = 30 * MS
+    arrive = times[-1]
+    for blend, bound in ((0.05, 1e-6), (0.0, None)):
+        s = PredictSettings(blend_s=blend, max_speed_mps=10.0)
+        before = predict(ss[:-1], arrive + lead, s, now_ns=arrive - 1)  # the last frame built without it
+        after = predict(ss, arrive + lead, s, now_ns=arrive)  # the first frame built with it
+        assert before is not None and after is not None
+        step = float(np.abs(after.values - before.values).max())
+        if bound is not None:
+            assert step < bound
+            done = predict(ss, arrive + lead + 60 * MS, s, now_ns=arrive + 60 * MS)  # past the blend: the new fit
+            assert done is not None
+            new_only = predict(ss, arrive + lead + 60 * MS, PredictSettings(blend_s=0.0, max_speed_mps=10.0))
+            assert new_only is not None and np.allclose(done.values, new_only.values)
+        else:
+            assert step > 1e-3  # switched at once: the target steps

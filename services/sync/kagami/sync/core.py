@@ -73,6 +73,8 @@ class SyncSettings:
         "help": "with --predict: samples in the fit"})
     predict_order: int = field(default=2, metadata={
         "help": "with --predict: degree of the fit (2: constant acceleration, 1: constant velocity)"})
+    predict_blend_s: float = field(default=0.05, metadata={
+        "help": "with --predict: a new sample's fit is cross-faded in over this time (s; 0: switched at once)"})
     predict_max_gap_s: float = field(default=0.12, metadata={
         "help": "with --predict: fall back to now - delay while an interval between the fitted samples "
                 "exceeds this (s; a lost frame at 14 Hz)"})
@@ -84,7 +86,7 @@ class SyncSettings:
             return None
         return PredictSettings(horizon_s=self.predict_horizon_s, max_speed_mps=self.predict_max_speed_mps,
                                samples=self.predict_samples, order=self.predict_order,
-                               max_gap_s=self.predict_max_gap_s)
+                               max_gap_s=self.predict_max_gap_s, blend_s=self.predict_blend_s)
 
     @property
     def delay_ns(self) -> int:

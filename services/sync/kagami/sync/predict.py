@@ -19,6 +19,13 @@ v_d (paper Eqs. 1–5). Bounds keep a prediction from running away:
   dropouts is not predicted). Uneven spacing alone is no reason: the fit uses each sample's own
   stamp (a loaded publisher's late frame and the next one close behind it are both real samples).
 
+**No steps when a sample arrives**: a new sample changes the fit, and switching to it at once would
+step the target (a jerk the servo's momentum observer can mistake for a contact). For ``blend_s``
+after the newest sample (measured on the local clock: ``now`` minus its time) the prediction
+cross-fades, with a smoothstep weight w, from the previous fit (the same samples less the newest)
+to the new one: ``p = (1 − w) p_old + w p_new``, ``v = (1 − w) v_old + w v_new + ẇ (p_new − p_old)``
+— continuous in position at the switch, as a frame built just before it had ``p_old``.
+
 A keypoint missing (NaN) in any fitted sample is NaN in the result (the caller omits it, retarget
 holds it), as in :mod:`.interpolate`. Pure numpy, no Zenoh.
 """
@@ -42,10 +49,13 @@ class PredictSettings:
     samples: int = 4
     order: int = 2
     max_gap_s: float = 0.12
+    blend_s: float = 0.05
 
     def __post_init__(self) -> None:
         if self.order not in (1, 2):
             raise ValueError(f"prediction order must be 1 or 2, got {self.order}")
+        if not self.blend_s >= 0:
+            raise ValueError(f"prediction blend_s must not be negative, got {self.blend_s}")
         if self.samples < self.order + 1:
             raise ValueError(f"a degree-{self.order} fit needs at least {self.order + 1} samples, got {self.samples}")
         for name in ("horizon_s", "max_speed_mps", "max_gap_s"):
@@ -66,17 +76,40 @@ def fit_basis(t_s: np.ndarray, order: int) -> np.ndarray:
     return np.linalg.pinv(a)
 
 
-def predict(samples: Sequence[Sample], target_ns: int, s: PredictSettings) -> Interpolated | None:
+def predict(samples: Sequence[Sample], target_ns: int, s: PredictSettings, now_ns: int | None = None
+            ) -> Interpolated | None:
     """The keypoints at ``target_ns`` (past the newest sample) predicted from the newest
-    ``s.samples`` samples, or None when the stream is not regular enough (fall back)."""
-    if len(samples) < s.samples:
+    ``s.samples`` samples, or None when the stream is not regular enough (fall back). ``now_ns``:
+    the local time the frame is built (the cross-fade's clock; None: no cross-fade)."""
+    buf = list(samples)
+    new = _fit(buf, target_ns, s)
+    if new is None:
         return None
-    window = list(samples)[-s.samples:]
+    pos, vel = new
+    since = (now_ns - buf[-1].t_ns) / 1e9 if now_ns is not None else s.blend_s
+    if s.blend_s > 0 and since < s.blend_s:
+        old = _fit(buf[:-1], target_ns, s, names=buf[-1].names)
+        if old is not None:
+            x = max(since, 0.0) / s.blend_s
+            w, dw = x * x * (3 - 2 * x), 6 * x * (1 - x) / s.blend_s
+            vel = (1 - w) * old[1] + w * vel + dw * (pos - old[0])
+            pos = (1 - w) * old[0] + w * pos
+    newest = buf[-1]
+    return Interpolated(newest.names, pos, vel, newest.weights, target_ns > newest.t_ns, newest)
+
+
+def _fit(buf: list[Sample], target_ns: int, s: PredictSettings, names: tuple[str, ...] | None = None
+         ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Position and velocity at ``target_ns`` of the bounded fit to the newest ``s.samples`` of
+    ``buf`` (rows in the order ``names``, default the newest sample's), or None (irregular)."""
+    if len(buf) < s.samples:
+        return None
+    window = buf[-s.samples:]
     newest = window[-1]
     t = np.array([(x.t_ns - newest.t_ns) / 1e9 for x in window])
     if not regular(t, s):
         return None
-    names = newest.names
+    names = names or newest.names
     values = np.stack([x.aligned(names)[0] for x in window])  # n x rows x cols
     coef = np.tensordot(fit_basis(t, s.order), values, axes=(1, 0))  # (order+1) x rows x cols
     ahead = (target_ns - newest.t_ns) / 1e9
@@ -88,7 +121,7 @@ def predict(samples: Sequence[Sample], target_ns: int, s: PredictSettings) -> In
     pos, vel = bound_speed(coef[0], pos, vel, h, s.max_speed_mps)
     if ahead > s.horizon_s:
         vel = np.zeros_like(vel)  # held at the horizon
-    return Interpolated(names, pos, vel, newest.weights, ahead > 0, newest)
+    return pos, vel
 
 
 def bound_speed(base: np.ndarray, pos: np.ndarray, vel: np.ndarray, ahead_s: float, max_speed: float

@@ -92,7 +92,7 @@ class Stream:
             return None
         if target_ns <= self.buffer[-1].t_ns:
             return interpolate(self.buffer, target_ns, self.settings.max_extrapolation_ns)
-        out = predict(self.buffer, target_ns, settings)
+        out = predict(self.buffer, target_ns, settings, now_ns)
         if out is None:
             self.counts["predict_fallbacks"] += 1
             return interpolate(self.buffer, fallback_ns, self.settings.max_extrapolation_ns)
