@@ -73,7 +73,7 @@ class SyncSettings:
         "help": "with --predict: samples in the fit"})
     predict_order: int = field(default=2, metadata={
         "help": "with --predict: degree of the fit (2: constant acceleration, 1: constant velocity)"})
-    predict_blend_s: float = field(default=0.05, metadata={
+    predict_blend_s: float = field(default=0.03, metadata={
         "help": "with --predict: a new sample's fit is cross-faded in over this time (s; 0: switched at once)"})
     predict_max_gap_s: float = field(default=0.12, metadata={
         "help": "with --predict: fall back to now - delay while an interval between the fitted samples "

@@ -49,7 +49,7 @@ class PredictSettings:
     samples: int = 4
     order: int = 2
     max_gap_s: float = 0.12
-    blend_s: float = 0.05
+    blend_s: float = 0.03
 
     def __post_init__(self) -> None:
         if self.order not in (1, 2):
