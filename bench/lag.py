@@ -20,11 +20,14 @@ over sliding 2 s windows (``kagami.runtime.motionlag``); the residual is the dis
 the shift; the overshoot is how far the robot's hand passes its resting position where the
 human's hand comes to rest.
 
-    .venv/bin/python bench/lag.py [--body-rate-hz 14|30] [--latency-s 0.03] [--seconds 30]
-                                  [--sync-args "--delay-s 0.1"] [--body bvh:../shared/data/mocap/...]
+    .venv/bin/python bench/lag.py [--body-rate-hz 14|30] [--latency-s 0.03] [--seconds 25]
+                                  [--sync-args "--predict true"] [--body bvh:../shared/data/mocap/...]
+                                  [--save rec.npz | --load rec.npz]
 
 Last line: ``BENCH lag lag_ms_p50=... lag_ms_p95=... residual_mm_p50=... overshoot_mm_p95=...
-trace_ms_p99=... stack_cpu_idle=... stack_cpu_gesture=...`` (CPU in cores, every service summed).
+trace_ms_p99=... stack_cpu_idle=... stack_cpu_gesture=... body_hz=... windows=... stops=... tracked=...
+state_hz=...`` (CPU in cores, every service summed; ``tracked``: the share of the gesture window
+analysed).
 """
 
 from __future__ import annotations
