@@ -20,7 +20,7 @@ over sliding 2 s windows (``kagami.runtime.motionlag``); the residual is the dis
 the shift; the overshoot is how far the robot's hand passes its resting position where the
 human's hand comes to rest.
 
-    .venv/bin/python bench/lag.py [--body-rate-hz 14|30] [--latency-s 0.03] [--seconds 25]
+    .venv/bin/python bench/lag.py [--body-rate-hz 14|30] [--latency-s 0.03] [--seconds 20]
                                   [--sync-args "--predict true"] [--body bvh:../shared/data/mocap/...]
                                   [--save rec.npz | --load rec.npz]
 
@@ -314,8 +314,8 @@ def load(path: str) -> Recorder:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seconds", type=float, default=25.0, help="gesture (measurement) window, s")
-    parser.add_argument("--idle-seconds", type=float, default=6.0, help="idle window (body stream stopped), s")
+    parser.add_argument("--seconds", type=float, default=20.0, help="gesture (measurement) window, s")
+    parser.add_argument("--idle-seconds", type=float, default=5.0, help="idle window (body stream stopped), s")
     parser.add_argument("--settle-seconds", type=float, default=4.0, help="before the gesture window, s")
     parser.add_argument("--body-rate-hz", type=float, default=14.0, help="perception's body stream rate (14 or 30)")
     parser.add_argument("--latency-s", type=float, default=0.03,
