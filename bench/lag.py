@@ -211,6 +211,10 @@ def replay_sync(rec: Recorder, kin: Kinematics, latency_s: float, sync_argv: lis
         r = resample(t_f, np.array(out_p[hand]), grid)
         lags = window_lags(grid, h, r)
         res[hand] = (lags, [o for o in (overshoot(grid, r, st) for st in motion_stops(grid, h)) if np.isfinite(o)])
+        # how smooth the targets are: |second difference| of the frames' hand target, m/s^2
+        p = np.array(out_p[hand])
+        res[f"{hand}_acc"] = (np.linalg.norm(np.diff(p, 2, axis=0), axis=1) / DT**2, np.linalg.norm(
+            np.diff(h, 2, axis=0), axis=1) / DT**2)
     return res
 
 
@@ -349,6 +353,8 @@ def main() -> int:
     rl = np.array([w.lag for hand in HANDS for w in rep[hand][0]]) * 1e3
     rr = np.concatenate([w.residual for hand in HANDS for w in rep[hand][0]] or [np.zeros(0)]) * 1e3
     ro = np.array([o for hand in HANDS for o in rep[hand][1]]) * 1e3
+    ra = np.concatenate([rep[f"{hand}_acc"][0] for hand in HANDS if f"{hand}_acc" in rep] or [np.zeros(0)])
+    ha = np.concatenate([rep[f"{hand}_acc"][1] for hand in HANDS if f"{hand}_acc" in rep] or [np.zeros(0)])
     lags = np.array([w.lag for hand in HANDS for w in res[hand][0]]) * 1e3
     resid = np.concatenate([w.residual for hand in HANDS for w in res[hand][0]] or [np.zeros(0)]) * 1e3
     overs = np.array([o for hand in HANDS for o in res[hand][1]]) * 1e3
@@ -384,7 +390,8 @@ def main() -> int:
         return f"{np.percentile(a, q):.1f}" if a.size else "nan"
 
     print(f"sync alone, replayed ({args.sync_args or 'defaults'}): lag p50 {pct(rl, 50)} ms, p95 {pct(rl, 95)} ms, "
-          f"residual p50 {pct(rr, 50)} mm, p95 {pct(rr, 95)} mm, overshoot p95 {pct(ro, 95)} mm ({rl.size} windows)")
+          f"residual p50 {pct(rr, 50)} mm, p95 {pct(rr, 95)} mm, overshoot p95 {pct(ro, 95)} mm ({rl.size} windows); "
+          f"target acceleration p99 {pct(ra, 99)} m/s² (the human's {pct(ha, 99)})")
     print(f"BENCH lag lag_ms_p50={pct(lags, 50)} lag_ms_p95={pct(lags, 95)} residual_mm_p50={pct(resid, 50)} "
           f"overshoot_mm_p95={pct(overs, 95)} trace_ms_p99={pct(trace, 99)} "
           f"stack_cpu_idle={sum(cpu_idle.values()) / 100:.2f} stack_cpu_gesture={sum(cpu_gesture.values()) / 100:.2f} "
