@@ -3,7 +3,8 @@
 Subscribes ``human/keypoints`` (BodyKeypoints, ~14 Hz), ``human/head`` (HeadPose, ~20 Hz) and
 ``speech/command`` (SpeechCommand: nudges; stop / e-stop / reset clear them) and ``servo/command``
 (ServoCommand from any source: stop / estop / reset clear the nudges too), and publishes a
-TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``.
+TaskFrame on ``sync/frame`` at a fixed rate (default 200 Hz) for the target time ``now - delay``
+(with ``--predict``: the body predicted for ``now + lead``, :mod:`.predict`).
 The frame's ``header.origin`` is the trace of the newest keypoints it used.
 """
 
@@ -28,7 +29,7 @@ class SyncConfig:
 
 
 POSITIVE = ("rate_hz", "body_timeout_s", "head_timeout_s", "max_nudge_offset_m")
-NOT_NEGATIVE = ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s")
+NOT_NEGATIVE = ("delay_s", "max_extrapolation_s", "clock_tolerance_s", "nudge_ramp_s", "predict_lead_s")
 
 
 def settings(cfg: SyncConfig) -> SyncSettings:
@@ -40,6 +41,11 @@ def settings(cfg: SyncConfig) -> SyncSettings:
     for name in NOT_NEGATIVE:
         if values[name] < 0:
             raise ValueError(f"--{name.replace('_', '-')} must not be negative, got {values[name]}")
+    if cfg.core.predict:
+        try:
+            cfg.core.predictor  # noqa: B018 -- validates the --predict-* options
+        except ValueError as exc:
+            raise ValueError(f"--predict-*: {exc}") from None
     return cfg.core
 
 
