@@ -37,6 +37,8 @@ _EXAMPLES = {
         nudges=[m.NudgeOffset(descriptor="right_wrist", offset=[0.05, 0.0, 0.0])], selected="right_wrist"),
     m.JointReference: lambda: m.JointReference(header=_H, names=_NAMES, q=[0.1, -0.2], qd=[0.0, 0.0], qdd=[0.0, 0.0]),
     m.JointCommand: lambda: m.JointCommand(header=_H, names=_NAMES, position=[0.1, -0.2], velocity=[0.0, 0.01]),
+    m.Imu: lambda: m.Imu(header=_H, frame="torso_2_link", angular_velocity=[0.01, -0.02, 0.0],
+                         linear_acceleration=[0.1, 0.0, 9.81]),
     m.JointState: lambda: m.JointState(header=_H, names=_NAMES, q=[0.1, -0.2], qd=[0.0, 0.0], tau=[1.5, -0.3]),
     m.ServoStatus: lambda: m.ServoStatus(
         header=_H, mode="tracking", contact=False, residual=0.4, threshold=2.0,

@@ -81,6 +81,8 @@ TOPICS: tuple[Topic, ...] = (
           "Gripper commands passed through by the servo.", delivery="command"),
     Topic("robot/state", m.JointState, "sim or a real robot", "servo, console", "200 Hz",
           "Measured joint state."),
+    Topic("robot/imu", m.Imu, "sim or a real robot", "balance estimator, tests", "200 Hz",
+          "Torso IMU: gyro and accelerometer (Sec. VII, Fig. 5)."),
     Topic("sim/contacts", m.ContactReport, "sim", "console, tests", "20 Hz",
           "Ground-truth contacts and object poses."),
     Topic("sim/wrench", m.ExternalWrench, "console, tests", "sim", "on demand",

@@ -416,6 +416,29 @@ class JointState(Message, frozen=True, forbid_unknown_fields=True):
         _finite("tau", self.tau)
 
 
+class Imu(Message, frozen=True, forbid_unknown_fields=True):
+    """An inertial measurement unit's sample: body angular velocity (gyro) and specific force
+    (accelerometer: acceleration minus gravity, so +9.81 m/s^2 up at rest), both in the IMU frame.
+
+    ``frame``: the robot link the IMU is fixed to (its frame's axes are the measurement axes).
+    ``sample_ns``: as :class:`JointState` (when the sample was taken, monotonic clock of the
+    publisher's host). No orientation: the estimate is the consumer's (paper Sec. VII, Fig. 5).
+    """
+
+    VERSION: ClassVar[int] = 1
+
+    frame: Annotated[str, Meta(min_length=1, max_length=128)]
+    angular_velocity: Vec3
+    """rad/s, IMU frame."""
+    linear_acceleration: Vec3
+    """Specific force, m/s^2, IMU frame."""
+    sample_ns: Annotated[int, Meta(ge=0)] | None = None
+
+    def __post_init__(self) -> None:
+        _finite("angular_velocity", self.angular_velocity)
+        _finite("linear_acceleration", self.linear_acceleration)
+
+
 # ---------------------------------------------------------------- servo / retarget status
 
 class LoopStats(Struct, frozen=True, forbid_unknown_fields=True):
@@ -543,7 +566,7 @@ class ServiceHealth(Message, frozen=True, forbid_unknown_fields=True):
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     DepthImage, BodyKeypoints, HeadPose, Utterance, SpeechCommand, ServoCommand, HandCommand, TaskFrame,
-    JointReference, JointCommand, JointState, ServoStatus, RetargetStatus, ExternalWrench,
+    JointReference, JointCommand, JointState, Imu, ServoStatus, RetargetStatus, ExternalWrench,
     ContactReport, SourceControl, ServiceHealth,
 )
 """Every top-level message type, in documentation order."""

@@ -241,7 +241,7 @@ def _actuators(raw: Table, joints: tuple[str, ...], source: Path) -> dict[str, A
     resolved = {j: _joint_actuator(j, default, groups, per_joint, source) for j in joints}
     unknown = set(per_joint) - set(joints)
     if unknown:
-        raise ProfileError(f"{source.name}: [actuators.joints] names non-active joints: {', '.join(sorted(unknown))}")
+        raise ProfileError(f"{source.name}: [actuators.joints] names joints neither active nor locked: {', '.join(sorted(unknown))}")
     return resolved
 
 
@@ -266,7 +266,8 @@ def parse_profile(data: Table, source: Path, share: Path | None = None) -> Robot
         gains=_gains(get(data, "gains", source, dict, {}), source),
         velocity_limits=MappingProxyType(_velocity_limits(limits, joints.active, urdf_limits, source)),
         position_margin=get(limits, "position_margin", source, float, 0.01),
-        actuators=MappingProxyType(_actuators(get(data, "actuators", source, dict), joints.active, source)),
+        actuators=MappingProxyType(_actuators(get(data, "actuators", source, dict),
+                                              joints.active + tuple(joints.locked), source)),
         source=source)
 
 

@@ -24,11 +24,12 @@ from typing import Literal
 
 import numpy as np
 
-from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, Header, JointCommand, JointState,
-                             ObjectPose, Trace)
+from kagami.protocol import (Contact, ContactReport, ExternalWrench, HandCommand, Header, Imu, JointCommand,
+                             JointState, ObjectPose, Trace)
 
 from .command import CommandError, CommandState, closure_of, hand_targets, validate_command
 from .contacts import BodyContact, BodyPose, object_poses, robot_contacts
+from .imu import ImuNoise, ImuSensor
 from .model import SimModel
 from .pacing import Pacer, RealTimeFactor
 from .physics import Simulator
@@ -64,6 +65,8 @@ class SimSettings:
     free_run_budget: float = field(default=FREE_RUN_BUDGET, metadata={"internal": True})
     free_run_chunk: int = field(default=FREE_RUN_CHUNK, metadata={"internal": True})
     catch_up: int = field(default=CATCH_UP, metadata={"internal": True})
+    imu: ImuNoise = field(default_factory=ImuNoise, metadata={"internal": True})
+    """The IMU's error model (floating base); the service sets it from its ``--imu-*`` options."""
 
     def __post_init__(self) -> None:
         if not (self.state_hz > 0 and self.contacts_hz > 0):
@@ -102,6 +105,23 @@ class StateOut:
     def message(self, header: Header) -> JointState:
         return JointState(header=header, names=self.names, q=self.q.tolist(), qd=self.qd.tolist(),
                           tau=self.tau.tolist(), sample_ns=self.sample_ns)
+
+
+@dataclass(frozen=True, eq=False)
+class ImuOut:
+    """The torso IMU's measured sample after a tick (noise and bias added), without its header."""
+
+    frame: str
+    gyro: np.ndarray
+    """rad/s, IMU frame."""
+    accel: np.ndarray
+    """Specific force, m/s^2, IMU frame."""
+    sample_ns: int | None
+    """As :attr:`StateOut.sample_ns` (the same instant)."""
+
+    def message(self, header: Header) -> Imu:
+        return Imu(header=header, frame=self.frame, angular_velocity=self.gyro.tolist(),
+                   linear_acceleration=self.accel.tolist(), sample_ns=self.sample_ns)
 
 
 @dataclass(frozen=True)
@@ -148,6 +168,8 @@ class TickOutput:
     snapshot: Snapshot | None = None
     steps: int = 0
     """Physics steps this tick ran."""
+    imu: ImuOut | None = None
+    """The torso IMU's sample (floating base), every tick."""
 
 
 class SimCore:
@@ -163,6 +185,8 @@ class SimCore:
         self.model = sim
         self.sim = Simulator(sim)
         self.commands = CommandState(sim, s.command_timeout_s)
+        self.imu_sensor = ImuSensor(s.imu) if sim.imu is not None else None
+        self._imu_time = 0.0
         # steps of one tick at ``speed`` (speed x physics rate / tick rate; rounding of 1 / dt ignored)
         per_tick = max(1, math.ceil(s.speed / (s.state_hz * self.sim.dt) - 1e-9))
         self.pacer = Pacer(self.sim.dt, s.speed, max_steps=s.catch_up * per_tick)
@@ -245,7 +269,18 @@ class SimCore:
         state = self._state()
         contacts = self._contacts() if self.ticks % self.settings.contact_every == 0 else None
         self.ticks += 1
-        return TickOutput(state, self._status(wall, holding), contacts, snapshot, steps)
+        return TickOutput(state, self._status(wall, holding), contacts, snapshot, steps, self._imu(state.sample_ns))
+
+    def _imu(self, sample_ns: int | None) -> ImuOut | None:
+        """The IMU sampled at the tick's simulated time (noise over the interval since the last sample)."""
+        if self.imu_sensor is None or self.model.imu is None:
+            return None
+        dt = self.sim.time - self._imu_time
+        if not dt > 0:
+            dt = self.sim.dt
+        self._imu_time = self.sim.time
+        gyro, accel = self.imu_sensor.sample(*self.sim.imu(), dt)
+        return ImuOut(self.model.imu.link, gyro, accel, sample_ns)
 
     def _advance(self, wall: float) -> int:
         """Paced: the steps that bring simulated time level with the schedule; free-running: chunks

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -63,6 +63,16 @@ class HandJoints:
 
 
 @dataclass(frozen=True)
+class ImuSensors:
+    """Where the IMU's gyro and accelerometer readings lie in ``MjData.sensordata``."""
+
+    link: str
+    site: int
+    gyro_adr: int
+    accel_adr: int
+
+
+@dataclass(frozen=True)
 class SimModel:
     """A compiled MuJoCo model plus the maps between profile joint names and MuJoCo indices."""
 
@@ -88,6 +98,10 @@ class SimModel:
     dropped_pairs: tuple[tuple[str, str], ...] = ()
     """Profile self-collision pairs within the safety margin at the reference posture (not simulated)."""
     locked: Mapping[str, float] = field(default_factory=dict)
+    base: str = "fixed"
+    """``fixed`` or ``floating`` (:data:`BASES`)."""
+    imu: ImuSensors | None = None
+    """The torso IMU's sensors (floating base only)."""
 
     def index(self, name: str) -> int:
         """Position of joint ``name`` in :attr:`joints` (KeyError when unknown)."""
@@ -213,23 +227,45 @@ def _fix_degenerate_inertias(spec: mujoco.MjSpec) -> list[str]:
     return fixed
 
 
-def robot_spec(profile: RobotProfile) -> mujoco.MjSpec:
-    """MjSpec of the profile's URDF with locked joints welded (no actuators, no collision setup)."""
+BASES = ("fixed", "floating")
+"""``fixed``: the base welded to the world, locked joints welded; ``floating``: a free joint on the
+base, the profile's locked joints (Talos' legs) driven by position control units like the others."""
+
+
+def sim_joints(profile: RobotProfile, base: str = "fixed") -> tuple[str, ...]:
+    """The joints with a unit: the profile's active joints, then (floating base) its locked ones."""
+    if base not in BASES:
+        raise ValueError(f"base must be one of {', '.join(BASES)}, got {base!r}")
+    return tuple(profile.active_joints) + (tuple(profile.locked_joints) if base == "floating" else ())
+
+
+def robot_spec(profile: RobotProfile, base: str = "fixed") -> mujoco.MjSpec:
+    """MjSpec of the profile's URDF with locked joints welded (no actuators, no collision setup);
+    ``base="floating"``: a free joint on the base link and the locked joints kept as hinges."""
     urdf = Path(profile.urdf_path).read_text()
     spec = mujoco.MjSpec.from_string(_with_compiler(resolve_package_paths(urdf, profile.package_dirs)))
     if profile.base != "fixed":
         raise ValueError("the sim supports fixed-base profiles only (upper body)")
     _convert_meshes(spec)
     _fix_degenerate_inertias(spec)
-    active = set(profile.active_joints)
-    locked = dict(profile.locked_joints)
+    active = set(sim_joints(profile, base))
+    locked = {} if base == "floating" else dict(profile.locked_joints)
     for joint in list(spec.joints):
         if joint.name not in active and joint.name not in locked:
             locked[joint.name] = 0.0
     for name, value in locked.items():
         _lock_joint(spec, name, value)
     _add_mimic_joints(spec, profile)
+    if base == "floating":
+        root = spec.body(profile.base_frame)
+        if root is None or root.parent.name != "world":
+            raise ValueError(f"floating base: {profile.base_frame!r} is not the URDF's root link")
+        root.add_freejoint().name = FREE_JOINT
     return spec
+
+
+FREE_JOINT = "base_free"
+"""Name of the floating base's free joint (qpos: position, then quaternion w, x, y, z)."""
 
 
 MIMIC_ARMATURE = 1e-5
@@ -376,19 +412,49 @@ def _enable_self_collision(spec: mujoco.MjSpec, link_geoms: Mapping[str, list[st
                 spec.add_exclude(bodyname1=a, bodyname2=b)
 
 
+IMU_SITE = "imu"
+IMU_LINK = "torso_2_link"
+"""Default link of the floating base's IMU (Talos' torso, paper Fig. 5: "a gyro on the torso")."""
+
+
+def _add_imu(spec: mujoco.MjSpec, link: str) -> None:
+    """A site at the link's origin with a gyro and an accelerometer (MuJoCo's noiseless sensors)."""
+    body = spec.body(link)
+    if body is None:
+        raise KeyError(f"IMU link {link!r} is not in the model")
+    site = body.add_site()
+    site.name = IMU_SITE
+    for name, kind in (("imu/gyro", mujoco.mjtSensor.mjSENS_GYRO), ("imu/accel", mujoco.mjtSensor.mjSENS_ACCELEROMETER)):
+        sensor = spec.add_sensor()
+        sensor.name = name
+        sensor.type = kind
+        sensor.objtype = mujoco.mjtObj.mjOBJ_SITE
+        sensor.objname = IMU_SITE
+
+
+def _imu_sensors(model: mujoco.MjModel, link: str) -> ImuSensors:
+    return ImuSensors(link, model.site(IMU_SITE).id, int(model.sensor_adr[model.sensor("imu/gyro").id]),
+                      int(model.sensor_adr[model.sensor("imu/accel").id]))
+
+
 def build_model(profile: RobotProfile, scene: bool = False, *, timestep: float = 0.001, passive: bool = True,
-                self_collision: bool = True) -> SimModel:
+                self_collision: bool = True, base: str = "fixed", imu_link: str = IMU_LINK) -> SimModel:
     """Compile the MuJoCo model of ``profile``.
 
     ``scene`` adds a floor, a table with graspable objects and a bin; ``passive=False`` zeroes the
     URDF's joint damping and friction (pure rigid-body dynamics, e.g. to compare with Pinocchio);
-    ``self_collision=False`` skips the self-collision pairs.
+    ``self_collision=False`` skips the self-collision pairs. ``base="floating"``: a free joint on the
+    base, units on the locked joints too (reference: the locked angles), a floor under the feet at
+    that posture, and an IMU (gyro + accelerometer) on ``imu_link``.
     """
     if not timestep > 0:
         raise ValueError(f"timestep must be positive, got {timestep}")
-    joints = tuple(profile.active_joints)
+    joints = sim_joints(profile, base)
     unit = from_params(joints, profile.actuators)
-    spec = robot_spec(profile)
+    spec = robot_spec(profile, base)
+    floating = base == "floating"
+    if floating:
+        _add_imu(spec, imu_link)
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.modelname = profile.name
@@ -403,7 +469,11 @@ def build_model(profile: RobotProfile, scene: bool = False, *, timestep: float =
     if scene:
         from .scene import add_scene, lowest_point
 
-        objects = add_scene(spec, lowest_point(spec))
+        objects = add_scene(spec, lowest_point(spec, profile.locked_joints if floating else None))
+    elif floating:
+        from .scene import add_floor, lowest_point
+
+        add_floor(spec, lowest_point(spec, profile.locked_joints))
     base_model = spec.compile()
     robot_links = [b for b in _body_names_with_geoms(spec) if b in robot_names]
     pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []
@@ -421,12 +491,14 @@ def build_model(profile: RobotProfile, scene: bool = False, *, timestep: float =
         spec.add_exclude(bodyname1=a, bodyname2=b)
     if dropped:
         model = spec.compile()
-    return _finish(profile, model, joints, unit, reference, robot_names, objects,
-                   tuple(p for p in pairs if p not in dropped), tuple(dropped))
+    return replace(_finish(profile, model, joints, unit, reference, robot_names, objects,
+                           tuple(p for p in pairs if p not in dropped), tuple(dropped)),
+                   base=base, imu=_imu_sensors(model, imu_link) if floating else None,
+                   locked={} if floating else dict(profile.locked_joints))
 
 
 def _reference(profile: RobotProfile, model: mujoco.MjModel, joints: Sequence[str]) -> np.ndarray:
-    ref = dict(profile.reference_posture)
+    ref = {**profile.locked_joints, **profile.reference_posture}
     jid = [model.joint(n).id for n in joints]
     lo, hi = _limits(model, jid)
     return np.clip(np.array([ref.get(n, 0.0) for n in joints], dtype=float), lo, hi)

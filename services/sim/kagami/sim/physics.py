@@ -61,7 +61,7 @@ class Simulator:
         """Numerical blow-up (should not happen): reset to the reference posture, count it."""
         self.instabilities += 1
         t = self.time
-        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_resetData(self.model, self.data)  # the floating base back at its start pose (qpos0)
         self.data.qpos[self.sim.qpos_adr] = self.sim.reference
         self.data.time = t
         mujoco.mj_forward(self.model, self.data)
@@ -71,6 +71,14 @@ class Simulator:
         d = self.data
         return (d.qpos[self.sim.qpos_adr].copy(), d.qvel[self.sim.dof_adr].copy(),
                 d.actuator_force[self.sim.actuator_ids].copy())
+
+    def imu(self) -> tuple[np.ndarray, np.ndarray]:
+        """The IMU's noiseless (gyro rad/s, specific force m/s^2), IMU frame (ValueError without one)."""
+        imu = self.sim.imu
+        if imu is None:
+            raise ValueError("this model has no IMU (floating base only)")
+        d = self.data.sensordata
+        return d[imu.gyro_adr:imu.gyro_adr + 3].copy(), d[imu.accel_adr:imu.accel_adr + 3].copy()
 
     def applied(self) -> list[str]:
         """Names of the bodies pushed right now."""

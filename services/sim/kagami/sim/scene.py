@@ -9,6 +9,7 @@ Scene geoms collide with the robot and with each other (contype 1, conaffinity 3
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import mujoco
@@ -49,10 +50,13 @@ BIN_HALF = (0.10, 0.10, 0.06)
 BIN_WALL = 0.005
 
 
-def lowest_point(spec: mujoco.MjSpec) -> float:
-    """Lowest z of the robot's collision geometry (axis-aligned boxes) at qpos = 0."""
+def lowest_point(spec: mujoco.MjSpec, posture: Mapping[str, float] | None = None) -> float:
+    """Lowest z of the robot's collision geometry (axis-aligned boxes) at qpos = 0, or with the
+    joints named in ``posture`` at those angles (the floating base's legs at their reference)."""
     model = spec.copy().compile()
     data = mujoco.MjData(model)
+    for name, value in (posture or {}).items():
+        data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
     mujoco.mj_forward(model, data)
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
     low = np.inf
@@ -89,6 +93,17 @@ the default pyramidal cone and ratio 1 the soft contacts let a pinched object cr
 gripper (measured: the ball slips 2.4 cm in 1 s and falls within 2 s; with these, 2 mm in 3 s)."""
 
 
+FLOOR_GAP = 0.002
+"""m between the robot's lowest point and the floor (fixed base: never touching; floating: it drops onto it)."""
+
+
+def add_floor(spec: mujoco.MjSpec, floor_z: float) -> float:
+    """A floor plane :data:`FLOOR_GAP` below ``floor_z``; returns its height."""
+    z = floor_z - FLOOR_GAP
+    _geom(spec.worldbody, "floor", mujoco.mjtGeom.mjGEOM_PLANE, (3.0, 3.0, 0.05), (0.0, 0.0, z), (0.8, 0.8, 0.8, 1.0))
+    return z
+
+
 def add_scene(spec: mujoco.MjSpec, floor_z: float) -> tuple[str, ...]:
     """Add floor, table, bin and :data:`OBJECTS` to ``spec``; returns the graspable objects' names.
 
@@ -97,8 +112,7 @@ def add_scene(spec: mujoco.MjSpec, floor_z: float) -> tuple[str, ...]:
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = GRASP_IMPRATIO
     world = spec.worldbody
-    floor_z = floor_z - 0.002
-    _geom(world, "floor", mujoco.mjtGeom.mjGEOM_PLANE, (3.0, 3.0, 0.05), (0.0, 0.0, floor_z), (0.8, 0.8, 0.8, 1.0))
+    floor_z = add_floor(spec, floor_z)
     top = floor_z + TABLE_HEIGHT
     table = world.add_body()
     table.name = "table"

@@ -20,12 +20,13 @@ from .camera import VIEWS, Camera, write_png  # first: sets MUJOCO_GL=egl (if un
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from kagami.protocol import ContactReport, ExternalWrench, HandCommand, JointCommand, JointState
+from kagami.protocol import ContactReport, ExternalWrench, HandCommand, Imu, JointCommand, JointState
 from kagami.runtime import Node, nest, opt, profile_opt, run_service
 from kagami.runtime.priority import favour_process
 
 from .core import Input, SimCore, SimSettings, Snapshot
-from .model import build_model
+from .imu import ImuNoise
+from .model import BASES, build_model
 
 INBOX = 1000
 """Inputs queued between two ticks (beyond, the oldest are dropped and counted)."""
@@ -37,6 +38,10 @@ class SimConfig:
     physics_hz: float = opt(1000.0, "physics rate (1 / MuJoCo timestep), Hz")
     core: SimSettings = nest(SimSettings)
     """The core's settings, options of the same names (``--speed``, ``--state-hz``, ...)."""
+    base: str = opt("fixed", "robot base: fixed (pelvis welded, legs locked) or floating (free joint, legs "
+                             "driven by units, feet on a floor, torso IMU on robot/imu)")
+    imu: ImuNoise = nest(ImuNoise)
+    """The torso IMU's error model (``--gyro-density``, ..., ``--imu-seed``; floating base)."""
     scene: bool = opt(False, "add the table, graspable objects and bin of the paper's first experiment")
     self_collision: bool = opt(True, "simulate the profile's self-collision pairs")
     passive: bool = opt(True, "keep the URDF's joint damping and friction (the physical joint)")
@@ -52,7 +57,9 @@ def settings(cfg: SimConfig) -> SimSettings:
     """Service options -> core settings (validated)."""
     if not cfg.physics_hz > 0:
         raise ValueError("rates must be positive")
-    s = replace(cfg.core, snapshots=cfg.camera_hz > 0)
+    if cfg.base not in BASES:
+        raise ValueError(f"--base must be one of {', '.join(BASES)}, got {cfg.base!r}")
+    s = replace(cfg.core, snapshots=cfg.camera_hz > 0, imu=cfg.imu)
     if s.state_hz > cfg.physics_hz:
         raise ValueError("--state-hz cannot exceed --physics-hz")
     return s
@@ -73,11 +80,12 @@ class SimService:
         self.node = node
         self.cfg = cfg
         self.sim_model = build_model(profile, scene=cfg.scene, timestep=1.0 / cfg.physics_hz,
-                                     passive=cfg.passive, self_collision=cfg.self_collision)
+                                     passive=cfg.passive, self_collision=cfg.self_collision, base=cfg.base)
         self.core = SimCore(self.sim_model, core_settings)
         self.inbox: deque[Input] = deque(maxlen=INBOX)
         self.state_pub = node.publisher("robot/state", JointState)
         self.contacts_pub = node.publisher("sim/contacts", ContactReport, express=False)
+        self.imu_pub = node.publisher("robot/imu", Imu) if self.sim_model.imu is not None else None
         node.subscribe("robot/command", JointCommand, self._enqueue)
         node.subscribe("robot/hands", HandCommand, self._enqueue)
         node.subscribe("sim/wrench", ExternalWrench, self._enqueue)
@@ -90,7 +98,8 @@ class SimService:
             self._setup_camera(cfg)
         node.log.info("model ready", extra={"profile": profile.name, "joints": len(self.core.names),
                                             "self_pairs": len(self.sim_model.self_pairs),
-                                            "scene": cfg.scene, "speed": cfg.core.speed})
+                                            "scene": cfg.scene, "speed": cfg.core.speed,
+                                            "base": cfg.base})
 
     # -------------------------------------------------------------- camera (its own loop thread)
     def _setup_camera(self, cfg: SimConfig) -> None:
@@ -150,6 +159,8 @@ class SimService:
             with self._snap_lock:
                 self._snapshot = out.snapshot
         self.state_pub.put(out.state.message(self.state_pub.header(out.state.origin)))
+        if out.imu is not None and self.imu_pub is not None:
+            self.imu_pub.put(out.imu.message(self.imu_pub.header(out.state.origin)))
         if out.contacts is not None:
             self.contacts_pub.put(out.contacts.message(self.contacts_pub.header()))
         self.node.state, self.node.message = out.status.state, out.status.message
