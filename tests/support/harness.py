@@ -22,6 +22,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Generic, TypeVar
 
+import zenoh
+
 from kagami.protocol import Message
 
 from kagami.runtime import CommonConfig, Node, Publisher, ZenohConfig
@@ -105,13 +107,15 @@ class TestBus:
 
     __test__ = False  # not a pytest test class
 
-    def __init__(self, robot: str = "talos", *, router: str | None = None) -> None:
+    def __init__(self, robot: str = "talos", *, router: str | None = None, credentials: str = "") -> None:
         """``router``: join a running stack as a Zenoh client of that router endpoint
-        (``tcp/HOST:PORT``) instead of listening on a port of the test's own."""
+        (``tcp/HOST:PORT``) instead of listening on a port of the test's own; ``credentials``: a
+        ``kagami certs`` directory to log in with, as the ``operator`` principal."""
         self.port = 0 if router else free_port()
         self.endpoint = router or f"tcp/127.0.0.1:{self.port}"
         self.robot = robot
-        zcfg = (ZenohConfig(mode="client", listen=(), connect=(router,), lease_ms=2000) if router else
+        zcfg = (ZenohConfig(mode="client", listen=(), connect=(router,), lease_ms=2000, credentials=credentials,
+                            user="operator" if credentials else "") if router else
                 ZenohConfig(mode="peer", listen=(self.endpoint,), connect=(), lease_ms=2000))
         common = CommonConfig(robot=robot, service_id=f"test-{uuid.uuid4().hex[:6]}", zenoh=zcfg)
         self.node = Node("test", common)
@@ -119,6 +123,10 @@ class TestBus:
         self._alive_cond = threading.Condition()
         self.node.watch_alive(self._on_alive)
         self.node.go_live()
+        self._state_dir = tempfile.TemporaryDirectory(prefix="kagami-state-")
+        self.state_dir = Path(self._state_dir.name)
+        """The servo's state directory for every service on this bus (a restarted servo finds its
+        latch; no test sees another's, nor the user's own)."""
 
     def _on_alive(self, service: str, alive: bool) -> None:
         with self._alive_cond:
@@ -144,9 +152,11 @@ class TestBus:
         return col
 
     def put_raw(self, suffix: str, payload: bytes, encoding: str | None = None) -> None:
-        """Publish arbitrary bytes (malformed-input tests)."""
+        """Publish arbitrary bytes (malformed-input tests); blocks rather than drop on a congested
+        link, so every sample reaches the subscriber (a fuzz test counts them)."""
         kw = {"encoding": encoding} if encoding else {}
-        self.node.session.put(f"kagami/{self.robot}/{suffix}", payload, **kw)
+        self.node.session.put(f"kagami/{self.robot}/{suffix}", payload,
+                              congestion_control=zenoh.CongestionControl.BLOCK, **kw)
 
     def client_args(self) -> list[str]:
         """Flags that join a process to this bus (and only to it)."""
@@ -155,6 +165,7 @@ class TestBus:
 
     def close(self) -> None:
         self.node.close()
+        self._state_dir.cleanup()
 
 
 class ServiceProcess:
@@ -169,7 +180,8 @@ class ServiceProcess:
         cmd = [sys.executable, "-m", module or f"kagami.{service}", *bus.client_args(), *args]
         if service_id:
             cmd += ["--service-id", service_id]
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", "KAGAMI_SERVO_STATE_DIR": str(bus.state_dir),
+                    **(env or {})}
         self.cmd = cmd
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env,
                                      start_new_session=True)

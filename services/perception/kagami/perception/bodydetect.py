@@ -20,12 +20,13 @@ over time is :mod:`.bodytrack`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from kagami.protocol import HUMAN_KEYPOINTS
 
+from .crop import crop_to
 from .extremities import Arm, ArmConfig, find_arms
 from .pinhole import Intrinsics
 from .segment import SegmentConfig, segment_person
@@ -43,6 +44,9 @@ class DetectorConfig:
     arms: ArmConfig = field(default_factory=ArmConfig)
     mirrored: bool = False
     """True when the image is mirrored (the person's left on the image left)."""
+    crop_margin_px: int = 16
+    """The steps after segmentation run on the silhouette's bounding box grown by this (more than
+    the torso opening's radius, about 8 px for a person at 2.4 m in a 320x240 frame)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,9 @@ class BodyDetection:
     reason: str = ""
     hand_source: tuple[str, str] = ("", "")
     names: tuple[str, ...] = HUMAN_KEYPOINTS
+    silhouette: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(H, W) bool: the demonstrator's pixels in the frame (None when nobody was found); what a
+    :class:`~.background.BackgroundModel` must not learn."""
 
     @property
     def found(self) -> np.ndarray:
@@ -98,16 +105,20 @@ def assemble(torso: Torso, arms: tuple[Arm, Arm], mirrored: bool) -> BodyDetecti
     return BodyDetection(pts, conf, "", (arms[left].source, arms[right].source))
 
 
-def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = DetectorConfig()) -> BodyDetection:
-    """The nine keypoints of the demonstrator in one z-depth image (metres, 0 = no return)."""
+def detect_body(depth: np.ndarray, intr: Intrinsics, cfg: DetectorConfig = DetectorConfig(),
+                background: np.ndarray | None = None) -> BodyDetection:
+    """The nine keypoints of the demonstrator in one z-depth image (metres, 0 = no return);
+    ``background``: the empty scene's depth (:class:`~.background.BackgroundModel`), or None."""
     try:
         d = np.asarray(depth, dtype=np.float32)
     except (TypeError, ValueError) as exc:
         return nothing(f"depth image is not numeric ({exc})")
-    seg = segment_person(d, intr, cfg.segment)
+    seg = segment_person(d, intr, cfg.segment, background)
     if not seg.found:
         return nothing(seg.reason)
-    torso = fit_torso(seg.mask, seg.depth, seg.median_m, intr, cfg.torso)
+    box = crop_to(seg.mask, intr, cfg.crop_margin_px)
+    mask, depth, intr = box.take(seg.mask), box.take(seg.depth), box.intrinsics
+    torso = fit_torso(mask, depth, seg.median_m, intr, cfg.torso)
     if torso is None:
         return nothing("no torso in the silhouette (too thin for a person)")
-    return assemble(torso, find_arms(seg.mask, seg.depth, intr, torso, cfg.arms), cfg.mirrored)
+    return replace(assemble(torso, find_arms(mask, depth, intr, torso, cfg.arms), cfg.mirrored), silhouette=seg.mask)
