@@ -40,6 +40,7 @@ import numpy as np
 from kagami.robot import Link, PairRule, RobotProfile, select_pairs
 
 from .actuator import PositionControlUnit, from_params, mujoco_gain_bias
+from .scene import add_floor, add_scene, lowest_point, sole_height
 
 ROBOT_CONTYPE = 2
 """Robot geoms: contype bit 2, conaffinity bit 1 (plus bit 2 when self-collision is on: robot links
@@ -466,14 +467,11 @@ def build_model(profile: RobotProfile, scene: bool = False, *, timestep: float =
     _add_units(spec, joints, unit)
     robot_names = {b.name for b in spec.bodies if b.name != "world"}
     objects: tuple[str, ...] = ()
+    soles = sole_height(spec, profile.locked_joints) if floating else None
     if scene:
-        from .scene import add_scene, lowest_point
-
-        objects = add_scene(spec, lowest_point(spec, profile.locked_joints if floating else None))
-    elif floating:
-        from .scene import add_floor, lowest_point
-
-        add_floor(spec, lowest_point(spec, profile.locked_joints))
+        objects = add_scene(spec, lowest_point(spec, profile.locked_joints if floating else None), soles)
+    elif soles is not None:
+        add_floor(spec, soles, gap=0.0)  # the feet start on the floor (the legs then sag a few mm)
     base_model = spec.compile()
     robot_links = [b for b in _body_names_with_geoms(spec) if b in robot_names]
     pairs = self_collision_pairs(profile, base_model, robot_links) if self_collision else []

@@ -68,6 +68,33 @@ def lowest_point(spec: mujoco.MjSpec, posture: Mapping[str, float] | None = None
     return low if np.isfinite(low) else 0.0
 
 
+def sole_height(spec: mujoco.MjSpec, posture: Mapping[str, float]) -> float:
+    """Exact lowest z of the robot's collision geometry with the joints in ``posture`` at those angles:
+    mesh geoms by their vertices (what MuJoCo collides: their convex hull), other geoms by their
+    bounding box. The floating base's floor goes here, so the feet start on it (the bounding boxes of
+    :func:`lowest_point` put the floor 38 mm too low under Talos' rotated foot meshes)."""
+    model = spec.copy().compile()
+    data = mujoco.MjData(model)
+    for name, value in posture.items():
+        data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
+    mujoco.mj_forward(model, data)
+    low = np.inf
+    for g in range(model.ngeom):
+        rot = data.geom_xmat[g].reshape(3, 3)
+        mesh = int(model.geom_dataid[g])
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and mesh >= 0:
+            start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            points = model.mesh_vert[start:start + count]
+        else:
+            center, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+            points = center + _SIGNS * half
+        low = min(low, float((data.geom_xpos[g, 2] + points @ rot[2]).min()))
+    return low if np.isfinite(low) else 0.0
+
+
+_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+
 def _geom(body: mujoco.MjsBody, name: str, gtype: mujoco.mjtGeom, size: tuple[float, ...],
           pos: tuple[float, float, float], rgba: tuple[float, float, float, float]) -> mujoco.MjsGeom:
     g = body.add_geom()
@@ -97,28 +124,31 @@ FLOOR_GAP = 0.002
 """m between the robot's lowest point and the floor (fixed base: never touching; floating: it drops onto it)."""
 
 
-def add_floor(spec: mujoco.MjSpec, floor_z: float) -> float:
-    """A floor plane :data:`FLOOR_GAP` below ``floor_z``; returns its height."""
-    z = floor_z - FLOOR_GAP
+def add_floor(spec: mujoco.MjSpec, floor_z: float, gap: float = FLOOR_GAP) -> float:
+    """A floor plane ``gap`` below ``floor_z``; returns its height."""
+    z = floor_z - gap
     _geom(spec.worldbody, "floor", mujoco.mjtGeom.mjGEOM_PLANE, (3.0, 3.0, 0.05), (0.0, 0.0, z), (0.8, 0.8, 0.8, 1.0))
     return z
 
 
-def add_scene(spec: mujoco.MjSpec, floor_z: float) -> tuple[str, ...]:
+def add_scene(spec: mujoco.MjSpec, floor_z: float, floor_at: float | None = None) -> tuple[str, ...]:
     """Add floor, table, bin and :data:`OBJECTS` to ``spec``; returns the graspable objects' names.
 
+    The table stands :data:`TABLE_HEIGHT` above ``floor_z - FLOOR_GAP``; the floor plane is there too
+    unless ``floor_at`` puts it elsewhere (the floating base: under its soles, so the table keeps the
+    height relative to the pelvis that it has on the fixed base).
     Also sets the contact model for grasping: elliptic friction cones, :data:`GRASP_IMPRATIO`.
     """
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = GRASP_IMPRATIO
     world = spec.worldbody
-    floor_z = add_floor(spec, floor_z)
-    top = floor_z + TABLE_HEIGHT
+    ground = add_floor(spec, floor_z) if floor_at is None else add_floor(spec, floor_at, gap=0.0)
+    top = floor_z - FLOOR_GAP + TABLE_HEIGHT
     table = world.add_body()
     table.name = "table"
     table.pos = [TABLE_CENTER[0], TABLE_CENTER[1], top - TABLE_HALF[2]]
     _geom(table, "table/top", mujoco.mjtGeom.mjGEOM_BOX, TABLE_HALF, (0.0, 0.0, 0.0), (0.6, 0.4, 0.2, 1.0))
-    leg_h = (TABLE_HEIGHT - 2 * TABLE_HALF[2]) / 2
+    leg_h = (top - ground - 2 * TABLE_HALF[2]) / 2
     for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         _geom(table, f"table/leg{k}", mujoco.mjtGeom.mjGEOM_BOX, (0.02, 0.02, leg_h),
               (sx * (TABLE_HALF[0] - 0.03), sy * (TABLE_HALF[1] - 0.03), -TABLE_HALF[2] - leg_h), (0.5, 0.3, 0.2, 1.0))
