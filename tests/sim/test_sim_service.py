@@ -201,3 +201,30 @@ def test_camera_flag_without_a_folder_is_a_usage_error(bus, start_service):
     p = start_service("sim", "--camera-hz", "1", wait=False)
     assert p.proc.wait(60) == 2
     assert "--camera-dir" in p.output()
+
+
+def test_floating_base_publishes_the_legs_and_the_torso_imu(bus, sim):
+    from kagami.protocol import Imu
+
+    imu = bus.collect("robot/imu", Imu)
+    proc, state, health, _ = sim("--base", "floating")
+    first = imu.wait_count(20, timeout=30)[0]
+    assert first.frame == "torso_2_link" and first.sample_ns is not None
+    assert "leg_left_4_joint" in state.messages[-1].names
+    # standing still: the accelerometer reads about 1 g, the gyro about nothing
+    last = imu.messages[-1]
+    assert 9.0 < sum(a * a for a in last.linear_acceleration) ** 0.5 < 10.6
+    assert max(abs(w) for w in last.angular_velocity) < 0.2
+    seqs = [m.header.seq for m in imu.messages[-20:]]
+    assert seqs == sorted(seqs)
+    assert proc.stop() == 0
+
+
+def test_fixed_base_publishes_no_imu(bus, sim):
+    from kagami.protocol import Imu
+
+    imu = bus.collect("robot/imu", Imu)
+    proc, state, _, _ = sim()
+    state.wait_count(100, timeout=30)
+    assert imu.messages == [] and "leg_left_4_joint" not in state.messages[-1].names
+    assert proc.stop() == 0
