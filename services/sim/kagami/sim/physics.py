@@ -29,6 +29,8 @@ class Simulator:
         self.wrenches = WrenchSchedule(self.model.nbody)
         self.steps = 0
         self.instabilities = 0
+        self._imu_sum = np.zeros(6)
+        self._imu_count = 0
 
     @property
     def time(self) -> float:
@@ -50,7 +52,10 @@ class Simulator:
             self.data.xfrc_applied[:] = self.wrenches.xfrc(t)
             change = self.wrenches.next_change(t)
             k = left if math.isinf(change) else max(1, min(left, math.ceil((change - t) / self.dt - 1e-9)))
-            mujoco.mj_step(self.model, self.data, nstep=k)
+            if self.sim.imu is None:
+                mujoco.mj_step(self.model, self.data, nstep=k)
+            else:
+                self._step_with_imu(k)
             left -= k
             self.steps += k
         self.data.xfrc_applied[:] = self.wrenches.xfrc(self.time)
@@ -72,13 +77,32 @@ class Simulator:
         return (d.qpos[self.sim.qpos_adr].copy(), d.qvel[self.sim.dof_adr].copy(),
                 d.actuator_force[self.sim.actuator_ids].copy())
 
+    def _step_with_imu(self, nstep: int) -> None:
+        """Step one at a time, summing MuJoCo's gyro and accelerometer readings of every step."""
+        imu = self.sim.imu
+        assert imu is not None
+        d = self.data.sensordata
+        for _ in range(nstep):
+            mujoco.mj_step(self.model, self.data)
+            self._imu_sum[:3] += d[imu.gyro_adr:imu.gyro_adr + 3]
+            self._imu_sum[3:] += d[imu.accel_adr:imu.accel_adr + 3]
+            self._imu_count += 1
+
     def imu(self) -> tuple[np.ndarray, np.ndarray]:
-        """The IMU's noiseless (gyro rad/s, specific force m/s^2), IMU frame (ValueError without one)."""
+        """The IMU's noiseless (gyro rad/s, specific force m/s^2), IMU frame, averaged over the physics
+        steps since the previous call (a MEMS IMU's decimation filter: the sample is the mean over its
+        interval, so integrating the gyro sample by sample loses nothing between samples); the current
+        reading when no step ran. ValueError without an IMU."""
         imu = self.sim.imu
         if imu is None:
             raise ValueError("this model has no IMU (floating base only)")
-        d = self.data.sensordata
-        return d[imu.gyro_adr:imu.gyro_adr + 3].copy(), d[imu.accel_adr:imu.accel_adr + 3].copy()
+        if self._imu_count == 0:
+            d = self.data.sensordata
+            return d[imu.gyro_adr:imu.gyro_adr + 3].copy(), d[imu.accel_adr:imu.accel_adr + 3].copy()
+        mean = self._imu_sum / self._imu_count
+        self._imu_sum[:] = 0.0
+        self._imu_count = 0
+        return mean[:3], mean[3:]
 
     def applied(self) -> list[str]:
         """Names of the bodies pushed right now."""
