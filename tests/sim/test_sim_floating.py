@@ -15,6 +15,7 @@ from kagami.robot import load_profile
 from kagami.sim.core import SimCore, SimSettings
 from kagami.sim.imu import ImuNoise
 from kagami.sim.model import FREE_JOINT, IMU_LINK, build_model
+from kagami.sim.physics import Simulator
 from kagami.sim.scene import sole_height
 
 T0 = 100_000_000_000
@@ -103,58 +104,68 @@ def test_floating_talos_stands_on_the_floor_holding_its_posture(floating):
     assert feet == {"leg_left_6_link", "leg_right_6_link"}  # standing on both soles, nothing else down
 
 
-def _truth(core: SimCore) -> tuple[np.ndarray, np.ndarray]:
+def _truth(sim) -> tuple[np.ndarray, np.ndarray]:
     """The IMU site's angular velocity and specific force in its own frame, from MuJoCo's state
     (``mj_objectVelocity`` / ``mj_objectAcceleration``, local frame), not from its sensors."""
-    m, d, site = core.model.model, core.sim.data, core.model.imu.site
+    m, d, site = sim.model, sim.data, sim.sim.imu.site
     vel, acc = np.zeros(6), np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 1)
     mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_SITE, site, acc, 1)
     return vel[:3], acc[3:]
 
 
-def _run_with_push(core: SimCore, n: int) -> tuple[list, np.ndarray, np.ndarray]:
-    """n ticks; a 40 N, 0.2 s push on the torso after 1 s; IMU samples and the ground truth per tick."""
-    samples, gyro, accel = [], [], []
+def test_ideal_imu_reads_mujocos_ground_truth_averaged_over_its_interval(floating):
+    """The noiseless sample is the mean, over the physics steps since the previous sample, of the
+    site's true angular velocity and specific force; it sees a push on the torso."""
+    sim = Simulator(floating)
+    sim.set_targets(floating.reference, np.zeros(len(floating.joints)))
+    sim.advance(500)
+    sim.imu()  # start a fresh interval
+    sim.push("torso_2_link", np.array([40.0, 0.0, 0.0]), np.zeros(3), 0.2)
+    peak = 0.0
+    for _ in range(100):  # 0.5 s in 5-step samples
+        truth = [_truth(sim) for _ in range(5) if sim.advance(1) is None]
+        gyro, accel = sim.imu()
+        np.testing.assert_allclose(gyro, np.mean([t[0] for t in truth], axis=0), atol=1e-9)
+        np.testing.assert_allclose(accel, np.mean([t[1] for t in truth], axis=0), atol=1e-9)
+        peak = max(peak, float(np.abs(gyro).max()))
+    assert peak > 0.05  # the push rotates the torso (the comparison is not on zeros)
+    sim.advance(2000)
+    sim.imu()
+    sim.advance(1000)
+    _, accel = sim.imu()
+    # standing, the accelerometer reads gravity's reaction on average: +9.81 m/s^2 along the world's
+    # up axis (over 1 s: the legs keep a 12-20 Hz vibration of about 0.6 m/s^2 RMS, see the README)
+    R = sim.data.site_xmat[floating.imu.site].reshape(3, 3)
+    np.testing.assert_allclose(R @ accel, [0.0, 0.0, 9.81], atol=0.05)
+
+
+def _run_with_push(core: SimCore, n: int) -> list:
+    """n ticks; a 40 N, 0.2 s push on the torso after 1 s; the IMU sample of each tick."""
+    samples = []
     for k in range(n):
         now = T0 + k * TICK
         if k == 200:
-            core.handle(ExternalWrench(header=Header(stamp_ns=now, wall_ns=now, source="test", seq=1), body="torso_2_link",
-                                       force=[40.0, 0.0, 0.0], duration_s=0.2), now)
-        out = core.tick(now)
-        g, a = _truth(core)
-        samples.append(out.imu)
-        gyro.append(g)
-        accel.append(a)
-    return samples, np.array(gyro), np.array(accel)
-
-
-def test_ideal_imu_reads_mujocos_ground_truth(floating):
-    core = SimCore(floating, SimSettings(imu=ImuNoise(0.0, 0.0, 0.0, 0.0, 0.0)))
-    samples, gyro, accel = _run_with_push(core, 400)
-    measured_g = np.array([s.gyro for s in samples])
-    measured_a = np.array([s.accel for s in samples])
-    np.testing.assert_allclose(measured_g, gyro, atol=1e-9)
-    np.testing.assert_allclose(measured_a, accel, atol=1e-9)
-    assert np.abs(gyro[200:260]).max() > 0.05  # the push rotates the torso (the check is not on zeros)
-    # at rest the accelerometer reads gravity's reaction: +9.81 m/s^2 along the world's up axis
-    R = core.sim.data.site_xmat[floating.imu.site].reshape(3, 3)
-    np.testing.assert_allclose(R @ measured_a[150], [0.0, 0.0, 9.81], atol=0.3)
-    msg = samples[-1].message(Header(stamp_ns=T0, wall_ns=T0, source="sim", seq=1))
-    assert isinstance(msg, Imu) and msg.frame == IMU_LINK and msg.sample_ns == samples[-1].sample_ns
+            core.handle(ExternalWrench(header=Header(stamp_ns=now, wall_ns=now, source="test", seq=1),
+                                       body="torso_2_link", force=[40.0, 0.0, 0.0], duration_s=0.2), now)
+        samples.append(core.tick(now).imu)
+    return samples
 
 
 def test_imu_error_is_the_configured_bias_plus_white_noise(floating):
     """Defining property of the error model: measured - true = turn-on bias (+ a slow walk) + white
-    noise of standard deviation density / sqrt(sample interval), independent per axis and sample."""
+    noise of standard deviation density / sqrt(sample interval), independent per axis and sample.
+    The truth is a twin sim with the ideal sensor (the IMU does not act on the physics)."""
     noise = ImuNoise(gyro_density=2.4e-4, gyro_bias=5e-3, gyro_walk=2e-5, accel_density=2e-3, accel_bias=0.05,
                      imu_seed=7)
     core = SimCore(floating, SimSettings(imu=noise))
+    ideal = SimCore(floating, SimSettings(imu=ImuNoise(0.0, 0.0, 0.0, 0.0, 0.0)))
     bias_g, bias_a = core.imu_sensor.bias.gyro.copy(), core.imu_sensor.bias.accel.copy()
     n = 2000
-    samples, gyro, accel = _run_with_push(core, n)
-    err_g = np.array([s.gyro for s in samples]) - gyro
-    err_a = np.array([s.accel for s in samples]) - accel
+    samples, truth = _run_with_push(core, n), _run_with_push(ideal, n)
+    assert core.sim.data.qpos == pytest.approx(ideal.sim.data.qpos, abs=1e-12)  # twins indeed
+    err_g = np.array([s.gyro for s in samples]) - np.array([t.gyro for t in truth])
+    err_a = np.array([s.accel for s in samples]) - np.array([t.accel for t in truth])
     dt = TICK / 1e9
     walk = 5 * noise.gyro_walk * np.sqrt(n * dt)  # how far the gyro bias may wander in the run
     for err, bias, density, drift in ((err_g, bias_g, noise.gyro_density, walk),
@@ -172,6 +183,8 @@ def test_imu_error_is_the_configured_bias_plus_white_noise(floating):
     assert np.abs(bias_g).max() > 1e-4 and np.abs(bias_a).max() > 1e-3  # a real bias was drawn
     again = SimCore(floating, SimSettings(imu=noise))
     np.testing.assert_array_equal(again.imu_sensor.bias.gyro, bias_g)  # the seed fixes the sensor
+    msg = samples[-1].message(Header(stamp_ns=T0, wall_ns=T0, source="sim", seq=1))
+    assert isinstance(msg, Imu) and msg.frame == IMU_LINK and msg.sample_ns == samples[-1].sample_ns
 
 
 def test_imu_noise_parameters_are_checked():
