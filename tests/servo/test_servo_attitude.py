@@ -167,7 +167,7 @@ def _torso_run(floating, seed: int, calibrate: bool) -> tuple[np.ndarray, float,
 @pytest.mark.parametrize("seed", [0, 2])
 def test_tilt_error_p99_under_1_degree_while_the_torso_moves(floating, seed):
     """Level calibration at rest (the rest orientation given: on the robot, the leg kinematics on a
-    level floor; here the sim's ground truth), then the default gains. Measured p99 0.17-0.20 deg
+    level floor; here the sim's ground truth), then the default gains. Measured p99 0.20-0.27 deg
     for seeds 0-2 (true tilt up to 16 deg)."""
     errors, true_tilt, _ = _torso_run(floating, seed, calibrate=True)
     assert true_tilt > 10.0  # the torso really moved
@@ -176,6 +176,6 @@ def test_tilt_error_p99_under_1_degree_while_the_torso_moves(floating, seed):
 
 def test_without_level_calibration_the_accelerometer_bias_sets_the_error(floating):
     """Uncalibrated, the error is about the accelerometer's horizontal bias / g (seed 2: |b_a| =
-    0.16 m/s^2, measured p99 0.98 deg); the filter adds little on top."""
+    0.16 m/s^2, measured p99 1.05 deg; seeds 0, 1: 0.23, 0.66 deg); the filter adds little on top."""
     errors, _, b_a = _torso_run(floating, 2, calibrate=False)
     assert np.percentile(errors, 99) <= np.degrees(b_a / GRAVITY) + 0.3
