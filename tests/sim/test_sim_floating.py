@@ -104,6 +104,26 @@ def test_floating_talos_stands_on_the_floor_holding_its_posture(floating):
     assert feet == {"leg_left_6_link", "leg_right_6_link"}  # standing on both soles, nothing else down
 
 
+@pytest.mark.parametrize("force", [(40.0, 0.0, 0.0), (-40.0, 0.0, 0.0), (0.0, 40.0, 0.0), (0.0, -40.0, 0.0)])
+def test_stiff_legs_absorb_a_40_N_push_on_the_torso(floating, force):
+    """The issue's push (40 N for 0.2 s on the torso), without a balance controller: the pelvis moves
+    and comes back within 10 mm of where it stood within 2 s. Measured: 10-14 mm at most, 1-2.4 mm
+    after 2 s (a 100 N push: 72 mm, still standing)."""
+    sim = Simulator(floating)
+    sim.set_targets(floating.reference, np.zeros(len(floating.joints)))
+    sim.advance(1000)
+    b = floating.model.body("base_link").id
+    start = sim.data.xpos[b].copy()
+    sim.push("torso_2_link", np.array(force), np.zeros(3), 0.2)
+    moved = 0.0
+    for _ in range(200):
+        sim.advance(10)
+        moved = max(moved, float(np.linalg.norm(sim.data.xpos[b] - start)))
+    assert moved > 0.003  # the push did push
+    assert np.linalg.norm(sim.data.xpos[b] - start) < 0.010
+    assert sim.data.xmat[b][8] > np.cos(np.radians(2.5)) and sim.instabilities == 0
+
+
 def _truth(sim) -> tuple[np.ndarray, np.ndarray]:
     """The IMU site's angular velocity and specific force in its own frame, from MuJoCo's state
     (``mj_objectVelocity`` / ``mj_objectAcceleration``, local frame), not from its sensors."""
