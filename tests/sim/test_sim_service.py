@@ -211,10 +211,13 @@ def test_floating_base_publishes_the_legs_and_the_torso_imu(bus, sim):
     first = imu.wait_count(20, timeout=30)[0]
     assert first.frame == "torso_2_link" and first.sample_ns is not None
     assert "leg_left_4_joint" in state.messages[-1].names
-    # standing still: the accelerometer reads about 1 g, the gyro about nothing
-    last = imu.messages[-1]
-    assert 9.0 < sum(a * a for a in last.linear_acceleration) ** 0.5 < 10.6
-    assert max(abs(w) for w in last.angular_velocity) < 0.2
+    # standing: on average over 40 samples (the legs vibrate a little, see the README) the
+    # accelerometer reads about 1 g and the gyro about nothing
+    recent = imu.wait_count(60, timeout=30)[-40:]
+    accel = [sum(m.linear_acceleration[i] for m in recent) / len(recent) for i in range(3)]
+    gyro = [sum(m.angular_velocity[i] for m in recent) / len(recent) for i in range(3)]
+    assert 9.3 < sum(a * a for a in accel) ** 0.5 < 10.3
+    assert max(abs(w) for w in gyro) < 0.05
     seqs = [m.header.seq for m in imu.messages[-20:]]
     assert seqs == sorted(seqs)
     assert proc.stop() == 0
