@@ -6,8 +6,9 @@ half-sitting, no controller) with the default IMU noise:
 - ``tilt_err_deg_p99``: the servo's attitude filter (``kagami.servo.attitude``, level calibration
   after 3 s standing) against MuJoCo's torso orientation over 10 s while the torso yaws (±0.4 rad,
   0.3 Hz) and pitches (±0.25 rad, 0.5 Hz);
-- ``com_margin_mm_p01``: over the same run, Pinocchio's whole-body CoM inside the support polygon of
-  the soles' floor contacts (1st percentile, mm);
+- ``com_margin_mm_p01``: over the same run, Pinocchio's whole-body CoM inside the support polygon
+  (the hull of the sole mesh vertices within 5 mm of the floor, ``kagami.sim.contacts.ground_points``;
+  1st percentile, mm);
 - ``foot_slip_mm_max``: how far either sole moved on the floor over the run;
 - ``push_recovered_pct``: 40 N for 0.2 s on the torso from four directions, back within 10 mm of
   the pelvis' position within 2 s (the stiff legs alone);
@@ -33,6 +34,7 @@ from kagami.protocol import Header, JointCommand
 from kagami.robot import load_profile
 from kagami.servo.attitude import at_rest, tilt_error, update
 from kagami.servo.lipm import balance_step, margin, support_polygon, whole_body_com
+from kagami.sim.contacts import ground_points
 from kagami.sim.core import SimCore, SimSettings
 from kagami.sim.model import build_model
 from kagami.sim.physics import Simulator
@@ -68,7 +70,6 @@ def torso_run(sim, model) -> dict[str, float]:
     soles0 = _soles(sim, d)
     base = m.body("base_link").id
     z0 = float(d.xpos[base, 2])
-    floor = m.geom("floor").id
     errors, margins, slip, fell, last = [], [], 0.0, False, rest[-1].sample_ns
     w1, w2 = 2 * np.pi * 0.3, 2 * np.pi * 0.5
     for k in range(REST_TICKS, REST_TICKS + MOVE_TICKS):
@@ -81,10 +82,11 @@ def torso_run(sim, model) -> dict[str, float]:
         att = update(att, imu.gyro, imu.accel, (imu.sample_ns - last) / 1e9)
         last = imu.sample_ns
         errors.append(np.degrees(tilt_error(att.quat, d.site_xmat[site].reshape(3, 3))))
-        mujoco.mj_forward(m, d)
-        points = np.array([c.pos for c in d.contact[:d.ncon] if floor in (c.geom1, c.geom2)])
-        com = whole_body_com(model, pdata, _pin_q(sim, model, d))
-        margins.append(margin(support_polygon(points), com) * 1e3 if len(points) >= 3 else -np.inf)
+        if k % 4 == 0:  # every 20 ms (the footprint costs a few ms on a slow machine)
+            mujoco.mj_forward(m, d)
+            points = ground_points(sim, d)
+            com = whole_body_com(model, pdata, _pin_q(sim, model, d))
+            margins.append(margin(support_polygon(points), com) * 1e3 if len(points) >= 3 else -np.inf)
         slip = max(slip, *(float(np.linalg.norm(a - b)) for a, b in zip(_soles(sim, d), soles0)))
         fell |= d.xmat[base][8] < np.cos(np.radians(30.0)) or z0 - d.xpos[base, 2] > 0.2
     return {"tilt_p99": float(np.percentile(errors, 99)), "margin_p01": float(np.percentile(margins, 1)),

@@ -168,12 +168,14 @@ def test_whole_body_com_matches_mujoco_and_lies_inside_the_feet(whole_body):
     mass = mujoco.mj_getTotalmass(m)
     assert pin.computeTotalMass(model) == pytest.approx(mass, rel=1e-6)
     np.testing.assert_allclose(com, truth, atol=1e-3)  # measured: 0.004 mm apart
-    # support polygon from the soles' contacts with the floor: the CoM stands well inside it
-    floor = m.geom("floor").id
-    points = np.array([c.pos for c in d.contact[:d.ncon] if floor in (c.geom1, c.geom2)])
-    polygon = support_polygon(points)
+    # support polygon from the soles' footprint on the floor: the CoM stands well inside it
+    from kagami.sim.contacts import ground_points
+
+    polygon = support_polygon(ground_points(sim_model, d))
+    x, y = polygon[:, 0], polygon[:, 1]
+    assert 0.18 < x.max() - x.min() < 0.25 and 0.25 < y.max() - y.min() < 0.35  # two Talos soles side by side
     inside = margin(polygon, com)
-    assert inside > 0.03, inside  # measured 41 mm (the contacts: 3 per sole, a subset of each sole)
+    assert inside > 0.08, inside  # measured 97 mm (the CoM 6 mm behind the pelvis, soles 212 mm long)
     step = balance_step(com - [0, 0, m.geom("floor").pos[2]], np.zeros(3), com, polygon)
     np.testing.assert_allclose(step.zmp, com[:2], atol=1e-12)  # at rest on its reference: ZMP below the CoM
     assert step.com_margin == pytest.approx(inside) and not step.clamped

@@ -76,3 +76,31 @@ def object_poses(sim: SimModel, data: mujoco.MjData) -> list[BodyPose]:
         bid = sim.model.body(name).id
         out.append(BodyPose(name, tuple(float(x) for x in data.xpos[bid]), tuple(float(x) for x in data.xquat[bid])))
     return out
+
+
+SOLES = ("leg_left_6_link", "leg_right_6_link")
+"""Talos' sole links (the floating base's feet)."""
+
+GROUND_TOLERANCE = 0.005
+"""m: a sole vertex this close to the floor counts as on it (the contact penetrates about 1 mm)."""
+
+
+def ground_points(sim: SimModel, data: mujoco.MjData, bodies: tuple[str, ...] = SOLES,
+                  tolerance: float = GROUND_TOLERANCE) -> np.ndarray:
+    """World points (N x 3) of the bodies' collision meshes within ``tolerance`` of the floor: the
+    ground truth of the soles' footprint, whose convex hull is the support polygon. (MuJoCo's own
+    contact points, 3 per sole, jump around a rocking sole and often lie on one edge, so their hull
+    is not the support polygon.) Needs the positions of ``data`` current (``mj_forward``)."""
+    m = sim.model
+    floor = float(m.geom("floor").pos[2])
+    out = []
+    for name in bodies:
+        b = m.body(name).id
+        for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
+            mesh = int(m.geom_dataid[g])
+            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH or mesh < 0:
+                continue
+            verts = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+            world = data.geom_xpos[g] + verts @ data.geom_xmat[g].reshape(3, 3).T
+            out.append(world[world[:, 2] < floor + tolerance])
+    return np.vstack(out) if out else np.zeros((0, 3))
