@@ -45,7 +45,10 @@ def test_talos_profile_contents():
     assert p.actuators["arm_left_6_joint"] == ActuatorParams(40.0, 1.0, 7.0)
     assert p.actuators["arm_left_2_joint"].torque_limit == 22.0
     assert p.actuators["arm_left_1_joint"].torque_limit == 45.0
-    assert set(p.actuators) == set(p.active_joints)
+    # every active joint has a unit, and so does every locked one (the floating-base sim's legs)
+    assert set(p.actuators) == set(p.active_joints) | set(p.locked_joints)
+    assert p.actuators["leg_left_4_joint"] == ActuatorParams(6000.0, 120.0, 300.0)  # knee: URDF effort 300
+    assert p.actuators["leg_right_1_joint"].torque_limit == 100.0 and p.actuators["leg_right_3_joint"].torque_limit == 160.0
     # velocity limits: URDF value, capped by velocity_max
     assert p.velocity_limits["arm_left_5_joint"] == pytest.approx(1.95)
     assert p.velocity_limits["torso_1_joint"] == pytest.approx(3.0)
