@@ -2,11 +2,12 @@
 processes on loopback, one open (``tcp/``, no credentials) and one secure (``--credentials``, mutual
 TLS, the ACL generated from the key table).
 
-- **unauthorized_accepted**: every principal of ``kagami.protocol.keys.PRINCIPALS`` logs in and
-  puts on every key of the table (and a key of no one); clients with no credentials, a wrong
-  password and an unknown user try too. A subscriber that may read everything (``operator``)
-  counts (key, principal) pairs it receives that the table does not allow (target 0);
-  ``owners_blocked`` counts allowed pairs that never arrived (target 0).
+- **unauthorized_accepted** (``support.trust_probe``, shared with ``bench/faults.py``): every
+  principal of ``kagami.protocol.keys.PRINCIPALS`` logs in and puts on every key of the table (and
+  a key of no one); clients with no credentials, a wrong password and an unknown user try too. A
+  subscriber that may read everything (``operator``) counts (key, principal) pairs it receives that
+  the table does not allow (target 0); ``owners_blocked`` counts allowed pairs that never arrived
+  (target 0).
 - **rtt**: a ``robot/command`` -> ``robot/state`` ping-pong between two clients (servo and sim)
   through each router, the two alternated in two rounds: p50/p99 of the round trip, microseconds.
 - **connect_ms**: median time to open a client session (TLS handshake and login included).
@@ -33,64 +34,11 @@ import zenoh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from kagami.protocol.keys import PRINCIPALS, TOPICS  # noqa: E402
 from kagami.runtime.certs import make_credentials  # noqa: E402
-from kagami.runtime.config import ZenohConfig  # noqa: E402
 from kagami.runtime.session import open_session  # noqa: E402
 from support.harness import free_port  # noqa: E402
 from support.router import RouterProcess  # noqa: E402
-
-
-def cfg(endpoint: str, creds: str = "", user: str = "", **kw: str) -> ZenohConfig:
-    return ZenohConfig(mode="client", connect=(endpoint,), lease_ms=2000, credentials=creds, user=user, **kw)
-
-
-def matrix(endpoint: str, creds: Path) -> tuple[int, int, int]:
-    """(unauthorized pairs received, allowed pairs missing, refused bad logins)."""
-    robot = f"bench{uuid.uuid4().hex[:6]}"
-    suffixes = [t.suffix if t.suffix != "health/*" else "health/servo" for t in TOPICS]
-    suffixes += [f"health/{p.name}" for p in PRINCIPALS] + ["not/a/kagami/key"]
-    allowed = {(t.suffix, p) for t in TOPICS for p in t.pub} | {(f"health/{p.name}", p.name) for p in PRINCIPALS}
-    expected = {pair for pair in allowed if pair[0] in suffixes}
-    got: set[tuple[str, str]] = set()
-    lock = threading.Lock()
-    prefix = f"kagami/{robot}/"
-
-    def on_sample(s: zenoh.Sample) -> None:
-        with lock:
-            got.add((str(s.key_expr).removeprefix(prefix), s.payload.to_bytes().decode()))
-
-    refused = 0
-    bad = [cfg(endpoint), cfg(endpoint, str(creds), "servo", password="wrong-password"),
-           cfg(endpoint, user="mallory", password=(creds / "servo" / "password").read_text().strip())]
-    with open_session(cfg(endpoint, str(creds), "operator")) as watcher:
-        sub = watcher.declare_subscriber(f"{prefix}**", on_sample)
-        for c in bad:
-            try:
-                with open_session(c) as s:
-                    for suffix in suffixes:
-                        s.put(prefix + suffix, b"intruder")
-            except RuntimeError:
-                refused += 1
-        sessions = [(p.name, open_session(cfg(endpoint, str(creds), p.name))) for p in PRINCIPALS]
-        time.sleep(0.5)
-        for _ in range(5):
-            for name, s in sessions:
-                for suffix in suffixes:
-                    s.put(prefix + suffix, name.encode())
-            time.sleep(0.1)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            with lock:
-                if got >= expected:
-                    break
-            time.sleep(0.1)
-        time.sleep(0.5)
-        for _, s in sessions:
-            s.close()
-        sub.undeclare()
-    with lock:
-        return len(got - expected), len(expected - got), refused
+from support.trust_probe import client as cfg, probe_unauthorized  # noqa: E402
 
 
 def rtt(endpoint: str, creds: str, pings: int) -> np.ndarray:
@@ -140,7 +88,8 @@ def main() -> int:
         try:
             routers[0].wait_output(f"router listening on {open_ep}")
             routers[1].wait_output(f"router listening on {secure_ep}")
-            accepted, blocked, refused = matrix(secure_ep, creds)
+            probe = probe_unauthorized(secure_ep, creds)
+            accepted, blocked, refused = probe.accepted, probe.blocked, probe.refused
             print(f"unauthorized pairs received {accepted}, allowed pairs missing {blocked}, bad logins refused "
                   f"{refused}/3", flush=True)
             halves = [(rtt(open_ep, "", args.pings // 2), rtt(secure_ep, str(creds), args.pings // 2)) for _ in range(2)]
