@@ -19,6 +19,7 @@ import numpy as np
 from kagami.protocol import JointCommand, JointState, ServoCommand, ServoStatus
 from support.commands import max_step, servo_step_bound
 from support.harness import Collector
+from support.operator import back_to_tracking
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
 """As the e2e tests: sync and retarget starve for longer than 100 ms on a loaded machine."""
@@ -30,19 +31,6 @@ def _window(col: Collector, seconds: float) -> list:
     col.clear()
     time.sleep(seconds)
     return list(col.messages)
-
-
-def _back_to_tracking(status: Collector[ServoStatus], resume, timeout: float = 60.0) -> None:  # noqa: ANN001
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            status.wait_for(lambda m: m.mode == "tracking", 3.0)
-            if status.messages[-1].mode == "tracking":
-                return
-        except TimeoutError:
-            pass
-        resume()
-    raise TimeoutError(f"servo not tracking again within {timeout} s: {status.messages[-1].reason}")
 
 
 def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos):
@@ -58,7 +46,7 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos)
     def resume() -> None:
         pub.put(ServoCommand(header=pub.header(), action="resume", reason="fault test"))
 
-    _back_to_tracking(status, resume, 180)  # auto-started, or (a starved first second halted it) resumed
+    back_to_tracking(status, resume, 180)  # auto-started, or (a starved first second halted it) resumed
     bound = servo_step_bound(talos)
     for name in ("perception", "sync", "retarget"):
         for sig in (signal.SIGSTOP, signal.SIGKILL):
@@ -81,7 +69,7 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos)
                 assert halt is not None, (name, sig, seen)
                 assert halt.mode == "floating" or halt.reason == "reference stale", (name, sig, seen)
                 assert halt.header.stamp_ns - status.messages[0].header.stamp_ns < HALT_BOUND_S * 1e9
-            _back_to_tracking(status, resume)
+            back_to_tracking(status, resume)
             time.sleep(1.5)  # the resume blend
             assert max_step(list(commands.messages)) <= bound, (name, sig, bound)
             assert procs["servo"].proc.poll() is None
@@ -90,7 +78,7 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos)
     procs["sim"].signal(signal.SIGSTOP)
     status.wait_for(lambda m: m.mode == "halted" and m.reason == "robot state stale", 30)
     procs["sim"].signal(signal.SIGCONT)
-    _back_to_tracking(status, resume)
+    back_to_tracking(status, resume)
     procs["sim"].kill()
     bus.wait_alive("sim", False, 30)
     status.wait_for(lambda m: m.mode == "halted" and m.reason == "robot state stale", 30)
@@ -102,4 +90,4 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos)
     # rad), not driven to the old sim's posture (0.5 rad away here, before the servo stopped
     # commanding a robot whose state is stale)
     assert float(np.max(q.max(axis=0) - q.min(axis=0))) < 0.05
-    _back_to_tracking(status, resume)
+    back_to_tracking(status, resume)

@@ -172,12 +172,16 @@ class ServiceProcess:
     """One real service subprocess on a :class:`TestBus`."""
 
     def __init__(self, bus: TestBus, service: str, args: Sequence[str] = (), *, env: dict[str, str] | None = None,
-                 module: str | None = None, service_id: str | None = None) -> None:
+                 module: str | None = None, service_id: str | None = None, prefix: Sequence[str] = (),
+                 bus_args: Sequence[str] | None = None) -> None:
+        """``prefix``: a command that runs the service elsewhere (``ip netns exec NS``: another host);
+        ``bus_args``: the flags joining it to the bus there (default: :meth:`TestBus.client_args`)."""
         self.bus = bus
         self.service = service
         self.service_id = service_id or service
         self._log = tempfile.TemporaryFile(mode="w+")
-        cmd = [sys.executable, "-m", module or f"kagami.{service}", *bus.client_args(), *args]
+        joins = bus.client_args() if bus_args is None else list(bus_args)
+        cmd = [*prefix, sys.executable, "-m", module or f"kagami.{service}", *joins, *args]
         if service_id:
             cmd += ["--service-id", service_id]
         full_env = {**os.environ, "PYTHONUNBUFFERED": "1", "KAGAMI_SERVO_STATE_DIR": str(bus.state_dir),

@@ -8,14 +8,18 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 
 
 class RouterProcess:
     """``python -m kagami.runtime.router`` with its output in a temporary file; always reaped."""
 
-    def __init__(self, *args: str) -> None:
+    def __init__(self, *args: str, prefix: Sequence[str] = ()) -> None:
+        """``prefix``: a command that runs the router elsewhere (``ip netns exec NS``: another host)."""
+        self.args = args
+        self.prefix = tuple(prefix)
         self._log = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen([sys.executable, "-m", "kagami.runtime.router", *args], stdout=self._log,
+        self.proc = subprocess.Popen([*prefix, sys.executable, "-m", "kagami.runtime.router", *args], stdout=self._log,
                                      stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
                                      start_new_session=True)
 
@@ -34,6 +38,12 @@ class RouterProcess:
                 break
             time.sleep(0.05)
         raise AssertionError(f"router never printed {text!r} (exit code {self.proc.poll()}); output:\n{self.output()}")
+
+    def kill(self) -> None:
+        """SIGKILL (a crashed router) and reap."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(5)
 
     def stop(self, timeout: float = 15.0) -> int:
         if self.proc.poll() is None:
