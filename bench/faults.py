@@ -22,13 +22,23 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
 * ``fuzz_msgs``: malformed payloads sent to the servo's four input keys (``support.fuzz``);
   ``crashes``: services that exited; ``fuzz_uncounted``: refused payloads missing from the servo's
   ``decode_errors`` counters.
-* ``partition_halt_ms`` and ``unauthorized_accepted`` are not measured here: ``na``.
+* ``partition_halt_ms``: two hosts made of network namespaces (``support.netns``; root or
+  CAP_NET_ADMIN): the stand-in retarget on host ``a``; the router, servo and sim on host ``b``. Every
+  packet on the a–b link dropped → the servo's status ``halted`` (its stamp), counted from the
+  last reference that crossed the link (the moment the stream fell silent; the servo holds that
+  reference from then on); ``partition_recover_s``: link healed → tracking again, the operator's
+  resume included; ``--partitions`` trials, each longer than the 2 s lease. Then 5 s of a lossy,
+  slow link (5 % loss each way; netem delay where the kernel has it, else a rate limit): its
+  largest command step is in ``cmd_jump_rad_max``. ``na`` where namespaces cannot be built.
+* ``unauthorized_accepted``: the probe of ``bench/trust.py`` (``support.trust_probe``) against a
+  secure router (``kagami certs`` credentials, mutual TLS, the ACL from the key table): (key,
+  principal) pairs the table does not allow that reached a subscriber, bad logins included.
 
-    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--full]
+    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--partitions 3] [--full]
 
 ``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
 ``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
-cmd_jump_rad_max=... partition_halt_ms=na fuzz_msgs=... crashes=... unauthorized_accepted=na``.
+cmd_jump_rad_max=... partition_halt_ms=... fuzz_msgs=... crashes=... unauthorized_accepted=...``.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 import zlib
 from pathlib import Path
@@ -52,7 +63,13 @@ TESTS = Path(__file__).resolve().parents[1] / "tests"
 sys.path.insert(0, str(TESTS))  # the test support package
 from support.commands import max_step  # noqa: E402
 from support.fuzz import must_fail, payloads  # noqa: E402
-from support.harness import Collector, ServiceProcess, TestBus  # noqa: E402
+from support.harness import Collector, ServiceProcess, TestBus, free_port  # noqa: E402
+from support.netns import unavailable  # noqa: E402
+from support.router import RouterProcess  # noqa: E402
+from support.split_stack import SplitStack  # noqa: E402
+from support.trust_probe import probe_unauthorized  # noqa: E402
+
+from kagami.runtime.certs import make_credentials  # noqa: E402
 
 SERVO = ("--state-timeout-s", "0.5", "--ref-timeout-s", "0.1")
 FUZZ_KEYS = {"retarget/reference": "JointReference", "robot/state": "JointState", "hands/command": "HandCommand",
@@ -202,6 +219,79 @@ class Bench:
         return halt_ms, (time.monotonic_ns() - t1) / 1e9
 
 
+def unauthorized_accepted() -> tuple[int, str]:
+    """The trust probe against a secure router of its own: (unauthorized pairs received, summary)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        creds = Path(tmp)
+        make_credentials(creds)
+        endpoint = f"tls/127.0.0.1:{free_port()}"
+        router = RouterProcess("--credentials", str(creds), "--listen", endpoint)
+        try:
+            router.wait_output(f"router listening on {endpoint}")
+            r = probe_unauthorized(endpoint, creds)
+        finally:
+            router.stop()
+    return r.accepted, f"owners blocked {r.blocked}, bad logins refused {r.refused}/3"
+
+
+def partitions(n: int) -> tuple[list[float], list[float], float, str]:
+    """(halt ms, recover s) of ``n`` partitions of a two-host stack, the largest command step over
+    them and a lossy link, and what the lossy link was."""
+    with SplitStack() as split:
+        bus = split.bus
+        assert bus is not None
+        split.start("sim", "b", wait=60)
+        split.start("servo", "b", SERVO, wait=60)
+        status = bus.collect("servo/status", ServoStatus)
+        refs = bus.collect("retarget/reference", JointReference)
+        commands = bus.collect("robot/command", JointCommand)
+        pub = bus.publisher("servo/command", ServoCommand)
+        assert pub.wait_matched(30)
+        split.ref_source("a")
+
+        def resume_until_tracking(timeout: float = 60.0) -> None:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                if status.messages and status.messages[-1].mode == "tracking":
+                    return
+                pub.put(ServoCommand(header=pub.header(), action="resume", reason="bench"))
+                try:
+                    status.wait_for(lambda m: m.mode == "tracking", 2.0)
+                except TimeoutError:
+                    continue
+            raise TimeoutError("servo not tracking")
+
+        resume_until_tracking(120)
+        time.sleep(1.0)
+        commands.clear()
+        halts, recovers, steps, reasons = [], [], [], []
+        for _ in range(n):
+            status.clear()
+            refs.clear()
+            split.hosts.partition()
+            committed = time.monotonic_ns()  # both drop rules in place (the link went silent before)
+            halt = status.wait_for(lambda m: m.mode == "halted", 30)
+            reasons.append(f"{halt.reason} ({(halt.header.stamp_ns - committed) / 1e6:.0f} ms after the rules)")
+            crossed = [r.header.stamp_ns for r in refs.messages if r.header.stamp_ns < halt.header.stamp_ns]
+            halts.append((halt.header.stamp_ns - max(crossed)) / 1e6 if crossed else float("nan"))
+            time.sleep(2.5)  # past the lease: host a's session is cut
+            t1 = time.monotonic_ns()
+            split.hosts.heal()
+            resume_until_tracking()
+            recovers.append((time.monotonic_ns() - t1) / 1e9)
+            time.sleep(1.2)  # the resume blend
+            steps.append(max_step(list(commands.messages)))
+            commands.clear()
+        what = split.hosts.degrade(5.0)
+        time.sleep(5.0)
+        split.hosts.heal()
+        resume_until_tracking()
+        time.sleep(1.2)
+        steps.append(max_step(list(commands.messages)))
+    print(f"partition halts: {reasons}")
+    return halts, recovers, max(steps), what
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=12,
@@ -211,10 +301,21 @@ def main() -> int:
     parser.add_argument("--fuzz-n", type=int, default=1000, help="malformed payloads per servo input key")
     parser.add_argument("--no-rt-button", action="store_true",
                         help="start the e-stop button process without real-time priority")
-    parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key")
+    parser.add_argument("--partitions", type=int, default=3, help="network partitions of a two-host stack")
+    parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key, 10 partitions")
     args = parser.parse_args()
     if args.full:
         args.trials, args.kills, args.fuzz_n = max(args.trials, 40), max(args.kills, 3), max(args.fuzz_n, 10_000)
+        args.partitions = max(args.partitions, 10)
+
+    # the two-host partitions and the trust probe first, each with its own processes (gone before the
+    # main stack starts: nothing of theirs loads its measurements)
+    reason = unavailable()
+    if reason is None and args.partitions > 0:
+        part_halts, part_recovers, part_jump, lossy = partitions(args.partitions)
+    else:
+        part_halts, part_recovers, part_jump, lossy = [], [], 0.0, f"not measured: {reason or 'no trials'}"
+    unauthorized, trust_summary = unauthorized_accepted()
 
     bus = TestBus()
     procs: list[ServiceProcess] = []
@@ -329,7 +430,7 @@ def main() -> int:
                         for k in FUZZ_KEYS)
         b.take_steps("fuzz")
         crashes = sum(p.proc.poll() is not None for p in procs)
-        jump = max(b.steps.values())
+        jump = max(*b.steps.values(), part_jump)
         print(f"e-stop from this process (normal priority): received p50 {np.median(received):.1f} max "
               f"{max(received):.1f} ms; at the servo's stamp p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} ms")
         print(f"e-stop from the button process (real-time: {not args.no_rt_button}): at the servo's stamp p50 "
@@ -340,12 +441,18 @@ def main() -> int:
         print("largest per-tick command step by phase, rad: " + ", ".join(f"{k} {v:.4f}" for k, v in b.steps.items()))
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
+        print(f"partition (two namespace hosts): halt_ms from the last reference across the link "
+              f"{[round(x) for x in part_halts]}; recover_s {[round(x, 2) for x in part_recovers]}; largest step "
+              f"over partitions and the lossy link ({lossy}) {part_jump:.4f} rad")
+        print(f"trust probe: unauthorized pairs received {unauthorized}, {trust_summary}")
+        part = f"{p99(part_halts):.0f}" if part_halts else "na"
+        part_rec = f"{p99(part_recovers):.2f}" if part_recovers else "na"
         print(f"BENCH faults kills={b.kills} estop_lost={lost} estop_ms_p99_loaded={p99(received):.1f} "
               f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} estop_button_ms_p99_loaded={p99(from_button):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
               f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
               f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
-              f"partition_halt_ms=na fuzz_msgs={sent} fuzz_uncounted={uncounted} crashes={crashes} "
-              f"unauthorized_accepted=na")
+              f"partition_halt_ms={part} partition_recover_s={part_rec} fuzz_msgs={sent} fuzz_uncounted={uncounted} "
+              f"crashes={crashes} unauthorized_accepted={unauthorized}")
         return 0
     finally:
         for p in busy:
