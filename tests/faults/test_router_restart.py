@@ -89,6 +89,7 @@ def test_router_killed_and_restarted_halts_then_resumes(routed, talos) -> None:
         routers[-1].wait_output(f"router listening on {endpoint}")
         back = time.monotonic()
         first = status.wait_for(lambda m: True, 60)  # the clients linked again by themselves
+        linked = time.monotonic() - back
         assert first.mode == "halted", (first.mode, first.reason)
         time.sleep(2.0)  # no tracking before the operator's resume
         assert all(m.mode != "tracking" for m in status.messages), sorted({(m.mode, m.reason) for m in status.messages})
@@ -96,10 +97,12 @@ def test_router_killed_and_restarted_halts_then_resumes(routed, talos) -> None:
         assert halts and halts[0][1] == "halted", (halts, servo.output()[-2000:])
         halt_s = halts[0][0] - killed
         assert halt_s < HALT_BOUND_S, halts
+        resumed = time.monotonic()
+        resume()
         back_to_tracking(status, resume)
         print(f"router SIGKILL: servo halted after {halt_s * 1e3:.0f} ms ({halts[0][2]}); "
-              f"tracking {time.monotonic() - back:.1f} s after the "
-              "router was back (the resume included)")
+              f"statuses again {linked:.1f} s after the router was back, tracking {time.monotonic() - resumed:.2f} s after "
+              "the operator's resume")
         time.sleep(1.5)  # the resume blend
         assert max_step(list(commands.messages)) <= servo_step_bound(talos)
         assert all(p.proc.poll() is None for p in procs)

@@ -11,6 +11,11 @@ from .credentials import client_entries, resolve
 from .registry import local_endpoint, local_mesh, service_names
 
 
+CLIENT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+"""Reconnection of a client to its router (Zenoh's default backs off to 4 s: a router restarted
+after a crash was rejoined 2.2 s after it was back, measured by ``tests/faults/test_router_restart.py``)."""
+
+
 def principal_of(cfg: ZenohConfig, service: str | None, principal: str | None = None) -> str:
     """The Zenoh username of a process: ``--user``, else the tool's principal, else the service name."""
     return cfg.user or principal or service or "operator"
@@ -37,6 +42,8 @@ def zenoh_config(cfg: ZenohConfig, service: str | None = None, principal: str | 
     zc.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if cfg.mode == "peer":
         zc.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    else:  # a client that lost its router (restarted, link partitioned) tries again every second at most
+        zc.insert_json5("connect/retry", json.dumps(CLIENT_RETRY))
     zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast))
     zc.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
     creds = resolve(principal_of(cfg, service, principal), password=cfg.password, password_file=cfg.password_file,
