@@ -30,11 +30,16 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
   resume included; ``--partitions`` trials, each longer than the 2 s lease. Then 5 s of a lossy,
   slow link (5 % loss each way; netem delay where the kernel has it, else a rate limit): its
   largest command step is in ``cmd_jump_rad_max``. ``na`` where namespaces cannot be built.
+* ``router_halt_ms``: sim, servo and the stand-in retarget as Zenoh clients of a router process on
+  loopback (compose's deployment); SIGKILL of the router → the servo's ``mode halted`` log line (the
+  bench is cut off from the bus too); ``router_rejoin_s``: the router restarted on the same
+  endpoint → the servo's status received again (every client rejoined by itself, still halted);
+  ``router_resume_s``: the operator's resume → tracking. ``--router-kills`` trials.
 * ``unauthorized_accepted``: the probe of ``bench/trust.py`` (``support.trust_probe``) against a
   secure router (``kagami certs`` credentials, mutual TLS, the ACL from the key table): (key,
   principal) pairs the table does not allow that reached a subscriber, bad logins included.
 
-    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--partitions 3] [--full]
+    .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--partitions 3] [--router-kills 2] [--full]
 
 ``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
 ``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
@@ -65,7 +70,9 @@ from support.commands import max_step  # noqa: E402
 from support.fuzz import must_fail, payloads  # noqa: E402
 from support.harness import Collector, ServiceProcess, TestBus, free_port  # noqa: E402
 from support.netns import unavailable  # noqa: E402
+from support.netns import host_args  # noqa: E402
 from support.router import RouterProcess  # noqa: E402
+from support.servo_log import mode_changes  # noqa: E402
 from support.split_stack import SplitStack  # noqa: E402
 from support.trust_probe import probe_unauthorized  # noqa: E402
 
@@ -234,6 +241,20 @@ def unauthorized_accepted() -> tuple[int, str]:
     return r.accepted, f"owners blocked {r.blocked}, bad logins refused {r.refused}/3"
 
 
+def resume_until_tracking(status: Collector[ServoStatus], pub, timeout: float = 60.0) -> None:  # noqa: ANN001
+    """The operator's resume, repeated every 2 s until the servo's newest status is ``tracking``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if status.messages and status.messages[-1].mode == "tracking":
+            return
+        pub.put(ServoCommand(header=pub.header(), action="resume", reason="bench"))
+        try:
+            status.wait_for(lambda m: m.mode == "tracking", 2.0)
+        except TimeoutError:
+            continue
+    raise TimeoutError("servo not tracking")
+
+
 def partitions(n: int) -> tuple[list[float], list[float], float, str]:
     """(halt ms, recover s) of ``n`` partitions of a two-host stack, the largest command step over
     them and a lossy link, and what the lossy link was."""
@@ -249,19 +270,7 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
         assert pub.wait_matched(30)
         split.ref_source("a")
 
-        def resume_until_tracking(timeout: float = 60.0) -> None:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if status.messages and status.messages[-1].mode == "tracking":
-                    return
-                pub.put(ServoCommand(header=pub.header(), action="resume", reason="bench"))
-                try:
-                    status.wait_for(lambda m: m.mode == "tracking", 2.0)
-                except TimeoutError:
-                    continue
-            raise TimeoutError("servo not tracking")
-
-        resume_until_tracking(120)
+        resume_until_tracking(status, pub, 120)
         time.sleep(1.0)
         commands.clear()
         halts, recovers, steps, reasons = [], [], [], []
@@ -277,7 +286,7 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
             time.sleep(2.5)  # past the lease: host a's session is cut
             t1 = time.monotonic_ns()
             split.hosts.heal()
-            resume_until_tracking()
+            resume_until_tracking(status, pub)
             recovers.append((time.monotonic_ns() - t1) / 1e9)
             time.sleep(1.2)  # the resume blend
             steps.append(max_step(list(commands.messages)))
@@ -285,11 +294,64 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
         what = split.hosts.degrade(5.0)
         time.sleep(5.0)
         split.hosts.heal()
-        resume_until_tracking()
+        resume_until_tracking(status, pub)
         time.sleep(1.2)
         steps.append(max_step(list(commands.messages)))
     print(f"partition halts: {reasons}")
     return halts, recovers, max(steps), what
+
+
+def router_restarts(n: int) -> tuple[list[float], list[float], list[float], float]:
+    """(halt ms, rejoin s, resume s) of ``n`` SIGKILLs and restarts of the router of a client-mode
+    stack, and the largest command step after them."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    routers = [RouterProcess("--listen", endpoint)]
+    routers[0].wait_output(f"router listening on {endpoint}")
+    bus = TestBus(router=endpoint)
+    joins = host_args(endpoint)
+    procs: list[ServiceProcess] = []
+    upstream = None
+    halts, rejoins, resumes, steps = [], [], [], [0.0]
+    try:
+        procs.append(ServiceProcess(bus, "sim", bus_args=joins).wait_alive(60))
+        servo = ServiceProcess(bus, "servo", SERVO, bus_args=joins).wait_alive(60)
+        procs.append(servo)
+        upstream = subprocess.Popen([sys.executable, str(TESTS / "servo" / "ref_source.py"), *joins],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        status = bus.collect("servo/status", ServoStatus)
+        commands = bus.collect("robot/command", JointCommand)
+        pub = bus.publisher("servo/command", ServoCommand)
+        assert pub.wait_matched(30)
+        resume_until_tracking(status, pub, 120)
+        time.sleep(1.0)
+        for _ in range(n):
+            killed = time.time()
+            routers[-1].kill()
+            time.sleep(2.5)  # past the 2 s lease
+            status.clear()
+            routers.append(RouterProcess("--listen", endpoint))
+            routers[-1].wait_output(f"router listening on {endpoint}", 60)
+            back = time.monotonic()
+            status.wait_for(lambda m: True, 60)
+            rejoins.append(time.monotonic() - back)
+            after = [t for t, mode, _ in mode_changes(servo.output()) if t >= killed - 0.01 and mode == "halted"]
+            halts.append((after[0] - killed) * 1e3 if after else float("nan"))
+            commands.clear()
+            resumed = time.monotonic()
+            resume_until_tracking(status, pub)
+            resumes.append(time.monotonic() - resumed)
+            time.sleep(1.2)  # the resume blend
+            steps.append(max_step(list(commands.messages)))
+    finally:
+        if upstream is not None:
+            upstream.kill()
+            upstream.wait(5)
+        for p in procs:
+            p.stop()
+        bus.close()
+        for r in routers:
+            r.stop()
+    return halts, rejoins, resumes, max(steps)
 
 
 def main() -> int:
@@ -302,11 +364,12 @@ def main() -> int:
     parser.add_argument("--no-rt-button", action="store_true",
                         help="start the e-stop button process without real-time priority")
     parser.add_argument("--partitions", type=int, default=3, help="network partitions of a two-host stack")
+    parser.add_argument("--router-kills", type=int, default=2, help="SIGKILLs and restarts of a client stack's router")
     parser.add_argument("--full", action="store_true", help="40 trials, 3 kills, 10^4 fuzz payloads per key, 10 partitions")
     args = parser.parse_args()
     if args.full:
         args.trials, args.kills, args.fuzz_n = max(args.trials, 40), max(args.kills, 3), max(args.fuzz_n, 10_000)
-        args.partitions = max(args.partitions, 10)
+        args.partitions, args.router_kills = max(args.partitions, 10), max(args.router_kills, 5)
 
     # the two-host partitions and the trust probe first, each with its own processes (gone before the
     # main stack starts: nothing of theirs loads its measurements)
@@ -315,6 +378,7 @@ def main() -> int:
         part_halts, part_recovers, part_jump, lossy = partitions(args.partitions)
     else:
         part_halts, part_recovers, part_jump, lossy = [], [], 0.0, f"not measured: {reason or 'no trials'}"
+    r_halts, r_rejoins, r_resumes, r_jump = router_restarts(args.router_kills) if args.router_kills > 0 else ([], [], [], 0.0)
     unauthorized, trust_summary = unauthorized_accepted()
 
     bus = TestBus()
@@ -430,7 +494,7 @@ def main() -> int:
                         for k in FUZZ_KEYS)
         b.take_steps("fuzz")
         crashes = sum(p.proc.poll() is not None for p in procs)
-        jump = max(*b.steps.values(), part_jump)
+        jump = max(*b.steps.values(), part_jump, r_jump)
         print(f"e-stop from this process (normal priority): received p50 {np.median(received):.1f} max "
               f"{max(received):.1f} ms; at the servo's stamp p50 {np.median(at_servo):.1f} max {max(at_servo):.1f} ms")
         print(f"e-stop from the button process (real-time: {not args.no_rt_button}): at the servo's stamp p50 "
@@ -444,6 +508,9 @@ def main() -> int:
         print(f"partition (two namespace hosts): halt_ms from the last reference across the link "
               f"{[round(x) for x in part_halts]}; recover_s {[round(x, 2) for x in part_recovers]}; largest step "
               f"over partitions and the lossy link ({lossy}) {part_jump:.4f} rad")
+        print(f"router SIGKILL + restart (client stack): halt_ms {[round(x) for x in r_halts]}; rejoined s "
+              f"{[round(x, 2) for x in r_rejoins]}; resume -> tracking s {[round(x, 2) for x in r_resumes]}; "
+              f"largest step after {r_jump:.4f} rad")
         print(f"trust probe: unauthorized pairs received {unauthorized}, {trust_summary}")
         part = f"{p99(part_halts):.0f}" if part_halts else "na"
         part_rec = f"{p99(part_recovers):.2f}" if part_recovers else "na"
@@ -451,7 +518,8 @@ def main() -> int:
               f"estop_servo_ms_p99_loaded={p99(at_servo):.1f} estop_button_ms_p99_loaded={p99(from_button):.1f} hold_ms_p99={p99(b.holds[:2]):.0f} halt_ms_p99={p99(halts):.0f} "
               f"recover_s_p99={p99(recovers):.2f} sim_halt_ms={sim_halt:.0f} cmd_jump_rad_max={jump:.4f} "
               f"cmd_step_tracking_rad={b.steps['tracking']:.4f} "
-              f"partition_halt_ms={part} partition_recover_s={part_rec} fuzz_msgs={sent} fuzz_uncounted={uncounted} "
+              f"partition_halt_ms={part} partition_recover_s={part_rec} router_halt_ms={p99(r_halts):.0f} "
+              f"router_rejoin_s={p99(r_rejoins):.2f} router_resume_s={p99(r_resumes):.2f} fuzz_msgs={sent} fuzz_uncounted={uncounted} "
               f"crashes={crashes} unauthorized_accepted={unauthorized}")
         return 0
     finally:

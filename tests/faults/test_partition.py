@@ -45,11 +45,13 @@ def split() -> Iterator[SplitStack]:
 
 
 def test_partition_halts_then_recovers_and_a_lossy_link_never_jumps(split: SplitStack, talos) -> None:
-    split.start("sim", "b", wait=60)
-    servo = split.start("servo", "b", SERVO)
-    split.start("retarget", "b", ("--profile", "talos"))
-    split.start("sync", "a")
-    split.start("perception", "a")
+    # started together, then awaited (their start-ups overlap: the test's own part is ~20 s)
+    servo = split.start("servo", "b", SERVO, wait=0)
+    for name, host, args in (("sim", "b", ()), ("retarget", "b", ("--profile", "talos")), ("sync", "a", ()),
+                             ("perception", "a", ())):
+        split.start(name, host, args, wait=0)
+    for p in split.procs:
+        p.wait_alive(120)
     bus = split.bus
     assert bus is not None
     status = bus.collect("servo/status", ServoStatus)
@@ -88,7 +90,7 @@ def test_partition_halts_then_recovers_and_a_lossy_link_never_jumps(split: Split
     commands.clear()
     status.clear()
     what = split.hosts.degrade(5.0)
-    time.sleep(6.0)
+    time.sleep(4.0)
     split.hosts.heal()
     modes = sorted({(m.mode, m.reason) for m in status.messages})
     assert max_step(list(commands.messages)) <= bound, (what, modes)

@@ -12,12 +12,10 @@ Timing is asserted only as a loose bound (CI is slow and busy).
 
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from datetime import datetime
 
 import pytest
 
@@ -27,22 +25,12 @@ from support.harness import ServiceProcess, TestBus, free_port
 from support.netns import host_args
 from support.operator import back_to_tracking
 from support.router import RouterProcess
+from support.servo_log import mode_changes
 from support.split_stack import REF_SOURCE
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
 HALT_BOUND_S = 5.0
 """Loose bound on the servo's halt after the router died (its timeouts are 0.5 and 1 s here)."""
-MODE_LINE = re.compile(r'ts=(\S+)Z .*msg="?mode (\w+): ([^"]*)')
-
-
-def mode_changes(log: str) -> list[tuple[float, str, str]]:
-    """(wall time s, mode, reason) of each ``mode X: reason`` line of a servo's log."""
-    out = []
-    for line in log.splitlines():
-        m = MODE_LINE.search(line)
-        if m:
-            out.append((datetime.fromisoformat(m.group(1) + "+00:00").timestamp(), m.group(2), m.group(3)))
-    return out
 
 
 @pytest.fixture
