@@ -41,9 +41,10 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
 
     .venv/bin/python bench/faults.py [--trials 12] [--busy 2] [--fuzz-n 1000] [--partitions 3] [--router-kills 2] [--full]
 
-``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key. Last line:
+``--full``: 40 e-stop trials, 3 kills, 10^4 fuzz payloads per key, 10 partitions, 5 router kills. Last line:
 ``BENCH faults kills=... estop_lost=... estop_ms_p99_loaded=... halt_ms_p99=... recover_s_p99=...
-cmd_jump_rad_max=... partition_halt_ms=... fuzz_msgs=... crashes=... unauthorized_accepted=...``.
+cmd_jump_rad_max=... partition_halt_ms=... partition_recover_s=... router_halt_ms=... router_rejoin_s=...
+router_resume_s=... fuzz_msgs=... crashes=... unauthorized_accepted=...``.
 """
 
 from __future__ import annotations
