@@ -72,6 +72,7 @@ from support.fuzz import must_fail, payloads  # noqa: E402
 from support.harness import Collector, ServiceProcess, TestBus, free_port  # noqa: E402
 from support.netns import unavailable  # noqa: E402
 from support.netns import host_args  # noqa: E402
+from support.operator import steady_tracking  # noqa: E402
 from support.router import RouterProcess  # noqa: E402
 from support.servo_log import mode_changes  # noqa: E402
 from support.split_stack import SplitStack  # noqa: E402
@@ -275,7 +276,12 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
         time.sleep(1.0)
         commands.clear()
         halts, recovers, steps, reasons = [], [], [], []
+
+        def resume() -> None:
+            pub.put(ServoCommand(header=pub.header(), action="resume", reason="bench"))
+
         for _ in range(n):
+            steady_tracking(status, resume)  # the halt below is the partition's, not a hiccup's before it
             status.clear()
             refs.clear()
             split.hosts.partition()
@@ -325,7 +331,11 @@ def router_restarts(n: int) -> tuple[list[float], list[float], list[float], floa
         assert pub.wait_matched(30)
         resume_until_tracking(status, pub, 120)
         time.sleep(1.0)
+        def resume() -> None:
+            pub.put(ServoCommand(header=pub.header(), action="resume", reason="bench"))
+
         for _ in range(n):
+            steady_tracking(status, resume)  # the halt below is the router's, not a hiccup's before it
             killed = time.time()
             routers[-1].kill()
             time.sleep(2.5)  # past the 2 s lease

@@ -26,7 +26,7 @@ import pytest
 from kagami.protocol import JointCommand, JointReference, ServoCommand, ServoStatus
 from support.commands import max_step, servo_step_bound
 from support.netns import unavailable
-from support.operator import back_to_tracking
+from support.operator import back_to_tracking, steady_tracking
 from support.split_stack import SplitStack
 
 SERVO = ("--state-timeout-s", "1.0", "--ref-timeout-s", "0.5")
@@ -67,7 +67,7 @@ def test_partition_halts_then_recovers_and_a_lossy_link_never_jumps(split: Split
     bound = servo_step_bound(talos)
 
     # 1. partition: halted on the stale reference, in time; then healed, resumed, tracking
-    time.sleep(1.0)
+    steady_tracking(status, resume)  # the halt below is the partition's, not a hiccup's before it
     status.clear()
     commands.clear()
     t0 = time.monotonic_ns()

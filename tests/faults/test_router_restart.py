@@ -23,7 +23,7 @@ from kagami.protocol import JointCommand, ServoCommand, ServoStatus
 from support.commands import max_step, servo_step_bound
 from support.harness import ServiceProcess, TestBus, free_port
 from support.netns import host_args
-from support.operator import back_to_tracking
+from support.operator import back_to_tracking, steady_tracking
 from support.router import RouterProcess
 from support.servo_log import mode_changes
 from support.split_stack import REF_SOURCE
@@ -66,7 +66,7 @@ def test_router_killed_and_restarted_halts_then_resumes(routed, talos) -> None:
             pub.put(ServoCommand(header=pub.header(), action="resume", reason="router fault test"))
 
         back_to_tracking(status, resume, 120)
-        time.sleep(1.0)
+        steady_tracking(status, resume)  # the halt below is the router's, not a hiccup's before it
 
         killed = time.time()
         routers[0].kill()
