@@ -27,7 +27,9 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
   packet on the a–b link dropped → the servo's status ``halted`` (its stamp), counted from the
   last reference that crossed the link (the moment the stream fell silent; the servo holds that
   reference from then on); ``partition_recover_s``: link healed → tracking again, the operator's
-  resume included; ``--partitions`` trials, each longer than the 2 s lease. Then 5 s of a lossy,
+  resume included; ``--partitions`` trials, each longer than the 2 s lease, each from steady
+  tracking (a trial whose halt has another reason — a robot state starved on the loaded machine
+  — counts in recovery, not in ``partition_halt_ms``). Then 5 s of a lossy,
   slow link (5 % loss each way; netem delay where the kernel has it, else a rate limit): its
   largest command step is in ``cmd_jump_rad_max``. ``na`` where namespaces cannot be built.
 * ``router_halt_ms``: sim, servo and the stand-in retarget as Zenoh clients of a router process on
@@ -289,7 +291,8 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
             halt = status.wait_for(lambda m: m.mode == "halted", 30)
             reasons.append(f"{halt.reason} ({(halt.header.stamp_ns - committed) / 1e6:.0f} ms after the rules)")
             crossed = [r.header.stamp_ns for r in refs.messages if r.header.stamp_ns < halt.header.stamp_ns]
-            halts.append((halt.header.stamp_ns - max(crossed)) / 1e6 if crossed else float("nan"))
+            if halt.reason == "reference stale" and crossed:  # else a halt of its own (a starved robot state)
+                halts.append((halt.header.stamp_ns - max(crossed)) / 1e6)
             time.sleep(2.5)  # past the lease: host a's session is cut
             t1 = time.monotonic_ns()
             split.hosts.heal()
@@ -346,7 +349,8 @@ def router_restarts(n: int) -> tuple[list[float], list[float], list[float], floa
             status.wait_for(lambda m: True, 60)
             rejoins.append(time.monotonic() - back)
             after = [t for t, mode, _ in mode_changes(servo.output()) if t >= killed - 0.01 and mode == "halted"]
-            halts.append((after[0] - killed) * 1e3 if after else float("nan"))
+            if after:
+                halts.append((after[0] - killed) * 1e3)
             commands.clear()
             resumed = time.monotonic()
             resume_until_tracking(status, pub)
@@ -517,7 +521,7 @@ def main() -> int:
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
         print(f"partition (two namespace hosts): halt_ms from the last reference across the link "
-              f"{[round(x) for x in part_halts]}; recover_s {[round(x, 2) for x in part_recovers]}; largest step "
+              f"{[round(x) for x in part_halts]} ({len(part_halts)} of {args.partitions} trials halted on the stale reference); recover_s {[round(x, 2) for x in part_recovers]}; largest step "
               f"over partitions and the lossy link ({lossy}) {part_jump:.4f} rad")
         print(f"router SIGKILL + restart (client stack): halt_ms {[round(x) for x in r_halts]}; rejoined s "
               f"{[round(x, 2) for x in r_rejoins]}; resume -> tracking s {[round(x, 2) for x in r_resumes]}; "
