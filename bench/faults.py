@@ -25,8 +25,8 @@ Real processes on an isolated Zenoh bus: the sim, the servo and an upstream refe
 * ``partition_halt_ms``: two hosts made of network namespaces (``support.netns``; root or
   CAP_NET_ADMIN): the stand-in retarget on host ``a``; the router, servo and sim on host ``b``. Every
   packet on the a–b link dropped → the servo's status ``halted`` (its stamp), counted from the
-  last reference that crossed the link (the moment the stream fell silent; the servo holds that
-  reference from then on); ``partition_recover_s``: link healed → tracking again, the operator's
+  arrival here of the last reference that crossed the link (through b's router, as it reaches the
+  servo: the moment the stream fell silent; the servo holds that reference from then on); ``partition_recover_s``: link healed → tracking again, the operator's
   resume included; ``--partitions`` trials, each longer than the 2 s lease, each from steady
   tracking (a trial whose halt has another reason — a robot state starved on the loaded machine
   — counts in recovery, not in ``partition_halt_ms``). Then 5 s of a lossy,
@@ -268,7 +268,8 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
         split.start("sim", "b", wait=60)
         split.start("servo", "b", SERVO, wait=60)
         status = bus.collect("servo/status", ServoStatus)
-        refs = bus.collect("retarget/reference", JointReference)
+        arrivals: list[int] = []  # when each reference reached this process (as it reaches the servo: via b's router)
+        bus.node.subscribe("retarget/reference", JointReference, lambda _m: arrivals.append(time.monotonic_ns()))
         commands = bus.collect("robot/command", JointCommand)
         pub = bus.publisher("servo/command", ServoCommand)
         assert pub.wait_matched(30)
@@ -285,12 +286,12 @@ def partitions(n: int) -> tuple[list[float], list[float], float, str]:
         for _ in range(n):
             steady_tracking(status, resume)  # the halt below is the partition's, not a hiccup's before it
             status.clear()
-            refs.clear()
+            arrivals.clear()
             split.hosts.partition()
             committed = time.monotonic_ns()  # both drop rules in place (the link went silent before)
             halt = status.wait_for(lambda m: m.mode == "halted", 30)
             reasons.append(f"{halt.reason} ({(halt.header.stamp_ns - committed) / 1e6:.0f} ms after the rules)")
-            crossed = [r.header.stamp_ns for r in refs.messages if r.header.stamp_ns < halt.header.stamp_ns]
+            crossed = [t for t in list(arrivals) if t < halt.header.stamp_ns]
             if halt.reason == "reference stale" and crossed:  # else a halt of its own (a starved robot state)
                 halts.append((halt.header.stamp_ns - max(crossed)) / 1e6)
             time.sleep(2.5)  # past the lease: host a's session is cut
@@ -520,7 +521,7 @@ def main() -> int:
         print("largest per-tick command step by phase, rad: " + ", ".join(f"{k} {v:.4f}" for k, v in b.steps.items()))
         print(f"fuzz: {sent} payloads, {sum(expected.values())} refused by the codec, {uncounted} uncounted; "
               f"servo estop_overrides={after.get('estop_overrides', 0)}")
-        print(f"partition (two namespace hosts): halt_ms from the last reference across the link "
+        print(f"partition (two namespace hosts): halt_ms from the arrival of the last reference across the link "
               f"{[round(x) for x in part_halts]} ({len(part_halts)} of {args.partitions} trials halted on the stale reference); recover_s {[round(x, 2) for x in part_recovers]}; largest step "
               f"over partitions and the lossy link ({lossy}) {part_jump:.4f} rad")
         print(f"router SIGKILL + restart (client stack): halt_ms {[round(x) for x in r_halts]}; rejoined s "
