@@ -11,7 +11,7 @@ import pytest
 from kagami.console import actions, render
 from kagami.console.badge import badge
 from kagami.console.health_board import HEALTH_STALE_S, HealthBoard, error_counters
-from kagami.console.history import CommandHistory, validate_text
+from kagami.console.history import CommandHistory, source_label, validate_text
 from kagami.console.latency import origin_latency_ms
 from kagami.console.rates import HIGH_FACTOR, LOW_FRACTION, check, classify, expected_for, expected_hz
 from kagami.console.series import RollingSeries
@@ -104,6 +104,29 @@ def test_history_matches_replies_by_origin_then_text_and_expires() -> None:
                                    command=NudgeSpec(descriptor="right_wrist", displacement=[0, 0, 0.02]),
                                    describe="right wrist up 2 cm"), 7.0)
     assert ext.external and ext.status == "parsed" and h.newest_first()[0] == ext
+
+
+def test_spoken_commands_join_the_typed_history_marked_as_spoken() -> None:
+    h = CommandHistory()
+    typed = h.add("open left hand", 0.0, hdr("console", 1).trace())
+    # a spoken command of the same text is its own entry, never the pending typed one's reply
+    spoken = h.on_reply(SpeechCommand(header=hdr("speech", 0, origin=hdr("mic", 7).trace()), text="open left hand",
+                                      command=HandCommandSpec(side="left", action="open"), describe="open the left hand",
+                                      spoken=True, confidence=0.874), 0.5)
+    assert spoken.id != typed.id and h.entries[0].status == "sent"
+    assert spoken.spoken and spoken.confidence == pytest.approx(0.874) and spoken.status == "parsed"
+    assert source_label(spoken) == "spoken, confidence 0.87"
+    assert source_label(h.entries[0]) == ""
+    unheard = h.on_reply(SpeechCommand(header=hdr("speech", 1), text="", spoken=True, confidence=0.0,
+                                       command=RejectionSpec(reason="did not catch that: clipped", suggestions=["stop"])),
+                         1.0)
+    assert unheard.text == "(nothing recognized)" and unheard.status == "rejected"
+    other = h.on_reply(SpeechCommand(header=hdr("speech", 2), text="stop", command=RejectionSpec(reason="x")), 1.1)
+    assert source_label(other) == "other tool"
+    html = render.history_html(h.newest_first())
+    assert html.count('data-source="spoken"') == 2 and html.count('data-source="typed"') == 1
+    assert "spoken, confidence 0.87" in html and "spoken, confidence 0.00" in html
+    assert 'data-source="external"' in html and "(other tool)" in html
 
 
 def test_history_is_bounded_and_text_validated() -> None:

@@ -4,7 +4,10 @@ A typed command becomes an ``Utterance``; the speech service answers with a ``Sp
 (paper Sec. V: a grammar maps the text to a hand command, a task nudge Δp, stop/resume, or a
 rejection). The reply is matched to its entry by the header origin (the speech service passes the
 utterance's trace as origin) or, failing that, by identical text to the oldest pending entry.
-Replies to utterances from elsewhere (voice, ``kagami say``) are listed too.
+Replies to utterances from elsewhere (``kagami say``, another console) are listed too, and so are
+spoken commands (``SpeechCommand.spoken``: recognized from ``speech/audio``), in the same history,
+marked as spoken with the recognizer's confidence (:func:`source_label`). A spoken reply never
+takes over a typed entry of the same text: it is matched by origin only.
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ class Entry:
     """(source, seq) of the Utterance header this entry published."""
     external: bool = False
     """True when the utterance did not come from this console."""
+    spoken: bool = False
+    """True when the command was recognized from speech (``SpeechCommand.spoken``)."""
+    confidence: float | None = None
+    """The recognizer's confidence of a spoken command, 0..1."""
 
 
 def normalize(text: str) -> str:
@@ -53,8 +60,18 @@ def validate_text(text: str) -> str:
     return clean
 
 
+def source_label(e: Entry) -> str:
+    """Where a history entry came from, for the operator: "" for this console's typed commands,
+    "spoken, confidence 0.87" for recognized speech, "other tool" for text typed elsewhere."""
+    if e.spoken:
+        return "spoken" if e.confidence is None else f"spoken, confidence {e.confidence:.2f}"
+    return "other tool" if e.external else ""
+
+
 def _with_reply(entry: Entry, msg: SpeechCommand) -> Entry:
     cmd = msg.command
+    if msg.spoken:
+        entry = replace(entry, spoken=True, confidence=min(1.0, max(0.0, msg.confidence)))
     if isinstance(cmd, RejectionSpec):
         return replace(entry, status="rejected", kind="reject", reason=cmd.reason,
                        suggestions=tuple(cmd.suggestions), describe=msg.describe)
@@ -85,6 +102,8 @@ class CommandHistory:
             for i, e in enumerate(self.entries):
                 if e.origin == (origin.source, origin.seq):
                     return i
+        if msg.spoken:
+            return None  # a spoken command is its own entry, never a typed one of the same text
         text = normalize(msg.text)
         for i, e in enumerate(self.entries):
             if e.status in ("sent", "no reply") and e.text == text and not e.external:
@@ -95,7 +114,8 @@ class CommandHistory:
         """Record a SpeechCommand; returns the updated (or new, external) entry."""
         i = self._index_for(msg)
         if i is None:
-            entry = Entry(id=self._next_id, text=normalize(msg.text), sent_at=now, external=True)
+            text = normalize(msg.text) or ("(nothing recognized)" if msg.spoken else "")
+            entry = Entry(id=self._next_id, text=text, sent_at=now, external=True)
             self._next_id += 1
             entry = _with_reply(entry, msg)
             self.entries.append(entry)

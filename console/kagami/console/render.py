@@ -11,7 +11,7 @@ from html import escape
 
 from .badge import Badge
 from .health_board import ServiceRow
-from .history import Entry
+from .history import Entry, source_label
 from .rates import RateCheck
 from .skeleton import NudgeTarget
 
@@ -34,8 +34,10 @@ def badge_html(b: Badge) -> str:
 
 
 def _entry_html(e: Entry) -> str:
-    source = " <i>(voice / other tool)</i>" if e.external else ""
-    head = f'<b>&gt; {escape(e.text)}</b>{source}'
+    label = source_label(e)
+    source = f' <i class="history-source">({escape(label)})</i>' if label else ""
+    mark = "🎤 " if e.spoken else "&gt; "
+    head = f'<b>{mark}{escape(e.text)}</b>{source}'
     if e.status == "parsed":
         body = f'<span style="color:#2f9e44">✔ {escape(e.describe)}</span>'
     elif e.status == "rejected":
@@ -48,7 +50,8 @@ def _entry_html(e: Entry) -> str:
         body = '<span style="color:#f08c00">no reply from the speech service (is it running?)</span>'
     else:
         body = '<span style="color:#868e96">sent, waiting for the parse…</span>'
-    return (f'<div class="history-entry" data-status="{e.status}" style="border-bottom:1px solid #dee2e6;'
+    origin = "spoken" if e.spoken else "external" if e.external else "typed"
+    return (f'<div class="history-entry" data-status="{e.status}" data-source="{origin}" style="border-bottom:1px solid #dee2e6;'
             f'padding:3px 0">{head}<br>{body}</div>')
 
 
