@@ -100,3 +100,11 @@ def test_a_word_without_pronunciation_drops_its_phrase_and_says_so() -> None:
     assert any("zorp" in u for u in j.unspeakable) and any("port" in u for u in j.unspeakable)
     with pytest.raises(ValueError, match="no rule"):
         generate(g, lambda w: False)
+
+
+def test_fillers_around_a_command_are_bounded(recognizer: Recognizer) -> None:
+    assert recognizer.accepts("robot could you open left hand please")
+    assert recognizer.accepts("open left hand")
+    assert not recognizer.accepts("ok ok ok open left hand")  # at most two before
+    assert not recognizer.accepts("open left hand please thank you")  # at most one after
+    assert not recognizer.accepts("could you ok")  # fillers alone are no command

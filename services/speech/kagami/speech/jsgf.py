@@ -10,8 +10,9 @@ Translation, element by element (``kagami.speech.grammar`` pattern syntax):
 - ``<@name>`` -> ``<sub_<name>>``; ``<number>`` -> ``<number>``, built from the ``[numbers]`` words
   exactly as :mod:`kagami.speech.numbers` reads them (digits are written, never spoken: "5 cm" is
   said "five centimetres", which the parser reads as the same number);
-- an optional element ``x?`` -> ``[x]``; filler phrases may precede and follow the command
-  (``<filler>*``; typed text may hold them anywhere);
+- an optional element ``x?`` -> ``[x]``; up to two filler phrases may precede the command and one
+  follow it (``[<filler>] [<filler>] <command> [<filler>]``: "robot, could you ... please"; typed
+  text may hold any number anywhere);
 - the safety keywords need no rule of their own: every one of them is a phrase of the stop /
   emergency stop rules.
 
@@ -32,6 +33,8 @@ Speakable = Callable[[str], bool]
 """Whether the recognizer can pronounce a word."""
 
 TOP_RULE = "utterance"
+MAX_FILLERS_BEFORE = 2
+MAX_FILLERS_AFTER = 1
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,11 @@ def generate(g: Grammar, speakable: Speakable) -> Jsgf:
         raise ValueError(f"{g.source}: no rule of the grammar can be spoken")
     b.rules["command"] = " | ".join(commands)
     filler = b.phrases("filler", list(g.fillers), "fillers") if g.fillers else None
-    top = f"{filler}* <command> {filler}*" if filler else "<command>"
+    # at most MAX_FILLERS_BEFORE filler phrases before the command and MAX_FILLERS_AFTER after it
+    # ("robot, could you ... please"): an unbounded filler loop lets the search explain any speech
+    # as fillers around a short command (a false accept) and pads real commands with fillers
+    top = (" ".join([f"[{filler}]"] * MAX_FILLERS_BEFORE + ["<command>"] + [f"[{filler}]"] * MAX_FILLERS_AFTER)
+           if filler else "<command>")
     lines = ["#JSGF V1.0;", "", "grammar kagami;", "", f"public <{TOP_RULE}> = {top};", ""]
     lines += [f"<{name}> = {body};" for name, body in b.rules.items()]
     return Jsgf("\n".join(lines) + "\n", frozenset(b.words), tuple(dict.fromkeys(b.left_out)))
