@@ -28,12 +28,14 @@ latency_ms_p50=... rtf=...``.
 from __future__ import annotations
 
 import argparse
+import os
 import importlib.util
 import random
 import sys
 import tempfile
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -126,7 +128,7 @@ class Synth:
         if key not in self._clean:
             self._clean[key] = synthesize(it.said, self.folder, it.voice, it.speed)
         s = self._clean[key]
-        return s if it.snr_db is None else with_noise(s, it.snr_db, self.folder, seed=hash(key) % 97)
+        return s if it.snr_db is None else with_noise(s, it.snr_db, self.folder, seed=zlib.crc32(repr(key).encode()) % 97)
 
 
 THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
@@ -278,7 +280,8 @@ def main() -> int:
     n_phr = len({i.said for i in all_items if i.expected is not None})
     print(f"phrasings {n_phr} (spoken forms), voices {len(VOICES)}, speeds {SPEEDS}; "
           f"{'full' if args.full else 'subsample'} of {len(all_items)} items: {len(chosen)}; "
-          f"accuracy pass {t_acc:.0f} s")
+          f"accuracy pass {t_acc:.0f} s; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          "(latency needs the recognizer to keep up with real time: it is only meaningful on an idle machine)")
     for k, t in tallies.items():
         name = "out-of-grammar (rejected)" if k == "oog" else ("clean" if k is None else f"{k:g} dB SNR")
         print(f"  {name:26s} {t.ok[args.min_confidence]:4d}/{t.n:<4d} {pct[k]:6.1f} %   "

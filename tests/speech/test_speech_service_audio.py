@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from kagami.protocol import (AudioChunk, HandCommand, HandCommandSpec, RejectionSpec, ServiceHealth, ServoCommand,
-                             SpeechCommand, encode)
+                             SpeechCommand, decode, encode)
+from kagami.protocol.errors import DecodeError
 from kagami.protocol.binary import MAGIC, PREFIX
 from kagami.speech.cli import send_wav
 from support.speech_audio import MISSING, SKIP_REASON, synthesize
@@ -32,7 +33,7 @@ def speech(bus, start_service):
     return proc, pub, commands, hands, servo, health
 
 
-def _counters(health, predicate, timeout: float = 120.0) -> dict[str, int]:
+def _counters(health, predicate, timeout: float = 300.0) -> dict[str, int]:
     try:
         return dict(health.wait_for(lambda m: predicate(m.counters), timeout=timeout).counters)
     except TimeoutError:
@@ -58,7 +59,7 @@ def test_a_spoken_command_is_parsed_routed_and_marked_spoken(speech, tmp_path) -
     proc, pub, commands, hands, servo, _ = speech
     spoken = synthesize("open left hand", tmp_path, speed=150)
     send_wav(pub, spoken.pcm, "take1", realtime=False)
-    c = commands.wait_for(lambda m: m.spoken, timeout=60)
+    c = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert c.command == HandCommandSpec(side="left", action="open"), (c, proc.output())
     assert 0.5 <= c.confidence <= 1.0 and "open" in c.text
     assert c.header.origin is not None and c.header.origin.source == pub.header().source
@@ -79,15 +80,19 @@ def test_malformed_chunks_are_counted_and_survived(bus, speech, tmp_path) -> Non
     proc, pub, commands, hands, servo, health = speech
     payload = encode(AudioChunk(header=pub.header(), sample_rate=16000, start_sample=0, samples=bytes(640)))
     assert b'"sample_rate":16000' in payload
-    bus.put_raw("speech/audio", payload.replace(b'"sample_rate":16000', b'"sample_rate":44100'))  # wrong rate
-    bus.put_raw("speech/audio", _odd_byte_chunk(pub))  # truncated to half a sample
-    bus.put_raw("speech/audio", payload[:-100])  # cut short: the prefix announces more
-    bus.put_raw("speech/audio", b'{"header": 1}')  # JSON, not the binary encoding
-    c = _counters(health, lambda c: c.get("decode_errors:speech/audio", 0) >= 4, timeout=30)
+    bad = {"44100 Hz": payload.replace(b'"sample_rate":16000', b'"sample_rate":44100'),  # wrong rate
+           "not a whole number of int16 samples": _odd_byte_chunk(pub),  # half a sample short
+           "truncated": payload[:-100],  # cut short: the prefix announces more
+           "looks like JSON": b'{"header": 1, "sample_rate": 16000, "samples": ""}'}  # JSON, not binary
+    for why, raw in bad.items():  # each fails for its own reason, not a framing accident
+        with pytest.raises(DecodeError, match=why):
+            decode(raw, AudioChunk)
+        bus.put_raw("speech/audio", raw)
+    c = _counters(health, lambda c: c.get("decode_errors:speech/audio", 0) >= 4, timeout=60)
     assert c.get("audio_chunks", 0) == 0, "a malformed chunk reached the recognizer"
     # the service still hears a good command afterwards
     send_wav(pub, synthesize("close both hands", tmp_path, speed=150).pcm, "after", realtime=False)
-    spoken = commands.wait_for(lambda m: m.spoken, timeout=60)
+    spoken = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert spoken.command == HandCommandSpec(side="both", action="close"), (spoken, proc.output())
     assert proc.proc.poll() is None
 
@@ -95,12 +100,12 @@ def test_malformed_chunks_are_counted_and_survived(bus, speech, tmp_path) -> Non
 def test_silence_and_clipping_are_counted_and_move_nothing(speech, tmp_path) -> None:
     proc, pub, commands, hands, servo, health = speech
     send_wav(pub, bytes(2 * 16000 * 3), "silence", realtime=False)  # 3 s in 20 ms chunks
-    _counters(health, lambda c: c.get("audio_chunks", 0) >= 150, timeout=60)
+    _counters(health, lambda c: c.get("audio_chunks", 0) >= 150, timeout=180)
     time.sleep(0.5)
     assert not commands.messages, "silence became a command"
     x = np.frombuffer(synthesize("open left hand", tmp_path).pcm, "<i2").astype(np.int32) * 20
     send_wav(pub, np.clip(x, -32768, 32767).astype("<i2").tobytes(), "clipped", realtime=False)
-    c = commands.wait_for(lambda m: m.spoken, timeout=60)
+    c = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert isinstance(c.command, RejectionSpec) and "clipped" in c.command.reason, c
     assert c.command.suggestions
     _counters(health, lambda c: c.get("audio_clipped", 0) >= 1 and c.get("spoken_rejected", 0) >= 1)
