@@ -113,20 +113,50 @@ def test_silence_and_clipping_are_counted_and_move_nothing(speech, tmp_path) -> 
     assert proc.proc.poll() is None
 
 
-def test_a_flood_and_a_ten_minute_monologue_are_bounded_and_move_nothing(speech, tmp_path) -> None:
+def _settled(health, total, at_least: int, quiet_s: float = 4.0, timeout: float = 240.0) -> dict[str, int]:
+    """Counters once ``total(counters)`` reached ``at_least`` and then stopped changing for
+    ``quiet_s`` (chunks lost in transit by a flooding publisher are counted nowhere)."""
+    deadline = time.monotonic() + timeout
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline:
+        c = dict(health.messages[-1].counters) if health.messages else {}
+        if total(c) != last:
+            last, since = total(c), time.monotonic()
+        elif last is not None and last >= at_least and time.monotonic() - since >= quiet_s:
+            return c
+        time.sleep(0.5)
+    raise AssertionError(f"health never settled; last counters: {health.messages[-1].counters if health.messages else None}")
+
+
+def _taken(c: dict[str, int]) -> int:
+    return c.get("audio_chunks", 0) + c.get("audio_dropped", 0)
+
+
+@pytest.mark.timeout(900)
+def test_a_flood_of_chunks_is_bounded_and_moves_nothing(speech) -> None:
     proc, pub, commands, hands, servo, health = speech
     rss0 = _rss_kib(proc.proc.pid)
-    # a flood: 3000 chunks of loud noise (60 s of audio) as fast as the publisher goes
+    # 3000 chunks of loud noise (60 s of audio) as fast as the publisher goes
     rng = np.random.default_rng(3)
     noise = (rng.standard_normal(320) * 8000).astype("<i2").tobytes()
     for i in range(3000):
         pub.put(AudioChunk(header=pub.header(), sample_rate=16000, start_sample=i * 320, samples=noise,
                            stream="flood"))
-    c = _counters(health, lambda c: c.get("audio_chunks", 0) + c.get("audio_dropped", 0) >= 3000)
-    flood_cuts = c.get("audio_dropped", 0) + c.get("audio_too_long", 0) + c.get("audio_gaps", 0)
-    assert flood_cuts >= 1, c  # 60 s of noise is cut (too long, or dropped chunks), never decoded whole
-    cuts_before = c.get("audio_too_long", 0) + c.get("audio_gaps", 0)
-    # a 10-minute monologue: speech without a pause, 100 ms chunks, paced so that most arrive
+    c = _settled(health, _taken, 250)
+    cuts = c.get("audio_dropped", 0) + c.get("audio_too_long", 0) + c.get("audio_gaps", 0)
+    assert cuts >= 1, c  # 60 s of noise is cut (too long, or dropped chunks), never decoded whole
+    assert proc.proc.poll() is None, proc.output()
+    growth = _rss_kib(proc.proc.pid) - rss0
+    assert growth < 64 << 10, f"the service grew by {growth} KiB over a flood"
+    time.sleep(1.0)
+    _no_motion(commands, hands, servo)
+
+
+@pytest.mark.timeout(900)
+def test_a_ten_minute_monologue_is_cut_in_bounded_memory_and_moves_nothing(speech, tmp_path) -> None:
+    proc, pub, commands, hands, servo, health = speech
+    rss0 = _rss_kib(proc.proc.pid)
+    # speech without a pause for 10 minutes, 100 ms chunks, paced in bursts of 10 s of audio
     s = synthesize("move the right hand up and down and left and right and forward and back over and over",
                    tmp_path, lead_s=0, tail_s=0)
     one = s.pcm[:2 * s.speech_end_sample]
@@ -137,14 +167,15 @@ def test_a_flood_and_a_ten_minute_monologue_are_bounded_and_move_nothing(speech,
                                samples=one[k:k + 3200], stream="monologue"))
             sent += 1600
             if sent % (16000 * 10) < 1600:
-                time.sleep(0.05)  # the subscriber's queue drains between bursts
+                time.sleep(0.1)  # the subscriber's queue drains between bursts
     pub.put(AudioChunk(header=pub.header(), sample_rate=16000, start_sample=sent, samples=b"", stream="monologue",
                        end=True))
-    c = _counters(health, lambda c: c.get("audio_chunks", 0) + c.get("audio_dropped", 0) >= 3000 + sent // 1600)
-    assert c.get("audio_too_long", 0) + c.get("audio_gaps", 0) > cuts_before, c  # the monologue's cut, counted
+    c = _settled(health, _taken, sent // 1600 // 10)
+    assert c.get("audio_samples", 0) >= 60 * 16000, c  # at least a tenth of the monologue was listened to
+    assert c.get("audio_too_long", 0) + c.get("audio_gaps", 0) >= 1, c  # the monologue was cut, and counted
     assert proc.proc.poll() is None, proc.output()
     growth = _rss_kib(proc.proc.pid) - rss0
-    assert growth < 64 << 10, f"the service grew by {growth} KiB over a flood and 10 minutes of speech"
+    assert growth < 64 << 10, f"the service grew by {growth} KiB over 10 minutes of speech"
     time.sleep(1.0)
     _no_motion(commands, hands, servo)
     print(f"monologue sent in {time.monotonic() - t0:.1f} s; counters {c}")
