@@ -198,8 +198,6 @@ def accuracy_run(chosen: list[Item], g: Grammar, synth: Synth, endpoint: Endpoin
 
 def latency_run(chosen: list[Item], synth: Synth, min_confidence: float, extra: list[str]) -> list[float]:
     """End of speech -> SpeechCommand at the subscriber, ms, through a real speech process."""
-    from kagami.speech.cli import send_wav
-
     bus = TestBus()
     arrivals: list[tuple[float, SpeechCommand]] = []
     cond = threading.Condition()
@@ -220,25 +218,36 @@ def latency_run(chosen: list[Item], synth: Synth, min_confidence: float, extra: 
         time.sleep(0.5)
         for k, it in enumerate(chosen):
             s = synth(it)
-            ended: list[float] = []
-
-            def on_put(end_sample: int, t: float, s: Spoken = s, ended: list[float] = ended) -> None:
-                if not ended and end_sample >= s.speech_end_sample:
-                    ended.append(t - (end_sample - s.speech_end_sample) / 16000)
-
+            ended, end_seq = None, None
             with cond:
                 n0 = len(arrivals)
-            send_wav(pub, s.pcm, f"bench-{k}", on_put=on_put)
-            deadline = time.monotonic() + 10
+            t0 = time.monotonic()
+            for start, samples, last in chunks(s.pcm):
+                stop = start + len(samples) // 2
+                delay = t0 + stop / 16000 - time.monotonic()  # the pace of real audio
+                if delay > 0:
+                    time.sleep(delay)
+                header = pub.header()
+                pub.put(AudioChunk(header=header, sample_rate=16000, start_sample=start, samples=samples,
+                                   stream=f"bench-{k}", end=last))
+                if ended is None and stop >= s.speech_end_sample:
+                    ended, end_seq = time.monotonic() - (stop - s.speech_end_sample) / 16000, header.seq
+
+            def answer(c: SpeechCommand) -> bool:  # ended by a chunk at or after the end of speech
+                o = c.header.origin
+                return c.spoken and o is not None and o.source == header.source and o.seq >= (end_seq or 0)
+
+            deadline = time.monotonic() + 30
             with cond:
-                while not any(c.spoken for _, c in arrivals[n0:]) and time.monotonic() < deadline:
+                while not any(answer(c) for _, c in arrivals[n0:]) and time.monotonic() < deadline:
                     cond.wait(0.2)
-                spoken = [(t, c) for t, c in arrivals[n0:] if c.spoken]
-            if spoken and ended:
-                out.append((spoken[0][0] - ended[0]) * 1000)
-                print(f"  latency {out[-1]:6.1f} ms  {it.said!r} -> {spoken[0][1].text!r}", flush=True)
+                got = [(t, c) for t, c in arrivals[n0:] if answer(c)]
+            if got and ended is not None:
+                out.append((got[0][0] - ended) * 1000)
+                print(f"  latency {out[-1]:6.1f} ms  {it.said!r} -> {got[0][1].text!r}", flush=True)
             else:
                 print(f"  latency: no spoken command for {it.said!r}", flush=True)
+            time.sleep(0.5)
     finally:
         proc.stop()
         bus.close()

@@ -171,7 +171,8 @@ def test_a_ten_minute_monologue_is_cut_in_bounded_memory_and_moves_nothing(speec
     pub.put(AudioChunk(header=pub.header(), sample_rate=16000, start_sample=sent, samples=b"", stream="monologue",
                        end=True))
     c = _settled(health, _taken, sent // 1600 // 10)
-    assert c.get("audio_samples", 0) >= 60 * 16000, c  # at least a tenth of the monologue was listened to
+    # what the recognizer thread could not keep up with was dropped and counted, the rest listened to
+    assert c.get("audio_samples", 0) >= 10 * 16000 and _taken(c) >= sent // 1600 // 10, c
     assert c.get("audio_too_long", 0) + c.get("audio_gaps", 0) >= 1, c  # the monologue was cut, and counted
     assert proc.proc.poll() is None, proc.output()
     growth = _rss_kib(proc.proc.pid) - rss0
