@@ -93,8 +93,10 @@ class Recognizer:
         dictionary = os.path.join(model, "cmudict-en-us.dict")
         self.lexicon = load_lexicon(dictionary, PRONUNCIATIONS)
         self.jsgf: Jsgf = generate(grammar, self.lexicon.speakable)
+        # bestpath off: the lattice rescoring pass it adds to hyp() cost 3-4 s of CPU per utterance
+        # on this grammar (measured), more than the whole decode, for the same hypotheses
         common = dict(hmm=os.path.join(model, "en-us"), dict=dictionary, samprate=SAMPLE_RATE, loglevel="FATAL",
-                      beam=cfg.beam)
+                      beam=cfg.beam, bestpath=False)
         self._grammar = pocketsphinx.Decoder(lm=None, wip=cfg.word_penalty, **common)
         for word, prons in self.lexicon.extra.items():
             for i, phones in enumerate(prons):
