@@ -29,7 +29,15 @@ def speech(bus, start_service):
     proc = start_service("speech", "--max-utterance-s", "3", timeout=90)
     pub = bus.publisher("speech/audio", AudioChunk)
     assert pub.wait_matched(20)
-    time.sleep(0.5)
+    # a put right after the remote subscriber appears may be lost: warm up with silence until the
+    # service counts a chunk (a command whose first chunks were lost would be heard cut short)
+    deadline, i = time.monotonic() + 90, 0
+    while not any(m.counters.get("audio_chunks", 0) for m in health.messages):
+        assert time.monotonic() < deadline, proc.output()
+        pub.put(AudioChunk(header=pub.header(), sample_rate=16000, start_sample=i * 1600, samples=bytes(3200),
+                           stream="warm-up"))
+        i += 1
+        time.sleep(0.2)
     return proc, pub, commands, hands, servo, health
 
 
@@ -58,7 +66,7 @@ def _no_motion(commands, hands, servo) -> None:
 def test_a_spoken_command_is_parsed_routed_and_marked_spoken(speech, tmp_path) -> None:
     proc, pub, commands, hands, servo, _ = speech
     spoken = synthesize("open left hand", tmp_path, speed=150)
-    send_wav(pub, spoken.pcm, "take1", realtime=False)
+    send_wav(pub, spoken.pcm, "take1")  # paced: nothing dropped
     c = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert c.command == HandCommandSpec(side="left", action="open"), (c, proc.output())
     assert 0.5 <= c.confidence <= 1.0 and "open" in c.text
@@ -84,14 +92,15 @@ def test_malformed_chunks_are_counted_and_survived(bus, speech, tmp_path) -> Non
            "not a whole number of int16 samples": _odd_byte_chunk(pub),  # half a sample short
            "truncated": payload[:-100],  # cut short: the prefix announces more
            "looks like JSON": b'{"header": 1, "sample_rate": 16000, "samples": ""}'}  # JSON, not binary
+    c0 = health.messages[-1].counters.get("audio_chunks", 0)
     for why, raw in bad.items():  # each fails for its own reason, not a framing accident
         with pytest.raises(DecodeError, match=why):
             decode(raw, AudioChunk)
         bus.put_raw("speech/audio", raw)
     c = _counters(health, lambda c: c.get("decode_errors:speech/audio", 0) >= 4, timeout=60)
-    assert c.get("audio_chunks", 0) == 0, "a malformed chunk reached the recognizer"
+    assert c.get("audio_chunks", 0) == c0, "a malformed chunk reached the recognizer"
     # the service still hears a good command afterwards
-    send_wav(pub, synthesize("close both hands", tmp_path, speed=150).pcm, "after", realtime=False)
+    send_wav(pub, synthesize("close both hands", tmp_path, speed=150).pcm, "after")
     spoken = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert spoken.command == HandCommandSpec(side="both", action="close"), (spoken, proc.output())
     assert proc.proc.poll() is None
@@ -99,12 +108,13 @@ def test_malformed_chunks_are_counted_and_survived(bus, speech, tmp_path) -> Non
 
 def test_silence_and_clipping_are_counted_and_move_nothing(speech, tmp_path) -> None:
     proc, pub, commands, hands, servo, health = speech
-    send_wav(pub, bytes(2 * 16000 * 3), "silence", realtime=False)  # 3 s in 20 ms chunks
-    _counters(health, lambda c: c.get("audio_chunks", 0) >= 150, timeout=180)
+    c0 = health.messages[-1].counters.get("audio_chunks", 0)
+    send_wav(pub, bytes(2 * 16000 * 3), "silence")  # 3 s in 20 ms chunks, paced (a burst may be dropped in transit)
+    _counters(health, lambda c: c.get("audio_chunks", 0) >= 150 + c0, timeout=180)
     time.sleep(0.5)
     assert not commands.messages, "silence became a command"
     x = np.frombuffer(synthesize("open left hand", tmp_path).pcm, "<i2").astype(np.int32) * 20
-    send_wav(pub, np.clip(x, -32768, 32767).astype("<i2").tobytes(), "clipped", realtime=False)
+    send_wav(pub, np.clip(x, -32768, 32767).astype("<i2").tobytes(), "clipped")
     c = commands.wait_for(lambda m: m.spoken, timeout=180)
     assert isinstance(c.command, RejectionSpec) and "clipped" in c.command.reason, c
     assert c.command.suggestions
