@@ -108,7 +108,10 @@ def test_every_container_logs_in_with_only_its_own_credentials(compose_spec, dep
         assert env.get("KAGAMI_USER") == name and name in principals, f"{name}: KAGAMI_USER must be its principal"
         mount = env["KAGAMI_CREDENTIALS"]
         volumes = sorted(deploy.substitute(v) for v in service.get("volumes", []))
-        assert volumes == sorted([f"./credentials/ca.pem:{mount}/ca.pem:ro", f"./credentials/{name}:{mount}/{name}:ro"]), \
+        state = [v for v in volumes if not v.startswith("./credentials/")]  # the servo's latch (test below)
+        assert state == (["servo-state:/var/lib/kagami"] if name == "servo" else []), f"{name}: mounts {volumes}"
+        assert sorted(set(volumes) - set(state)) == sorted([f"./credentials/ca.pem:{mount}/ca.pem:ro",
+                                                            f"./credentials/{name}:{mount}/{name}:ro"]), \
             f"{name}: mounts {volumes}"
         assert deploy.substitute(str(service["group_add"][0]), {"KAGAMI_CREDENTIALS_GID": "1234"}) == "1234"
         if name == "router":
