@@ -149,9 +149,8 @@ services:
       - servo-state:/var/lib/kagami
       - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/ca.pem:/run/kagami/credentials/ca.pem:ro
       - ${KAGAMI_CREDENTIALS_DIR:-./credentials}/servo:/run/kagami/credentials/servo:ro
-    # SCHED_FIFO for the e-stop path and the 200 Hz loop, where the host allows it (else niceness)
-    ulimits:
-      rtprio: 20
+    # SCHED_FIFO for the e-stop path and the 200 Hz loop: add deploy/compose.realtime.yml where the
+    # engine may grant an RLIMIT_RTPRIO (an engine that may not refuses to start the container)
     healthcheck:
       <<: *health
       test: ["CMD", "python", "deploy/healthcheck.py", "servo"]

@@ -99,4 +99,4 @@ def deploy() -> types.SimpleNamespace:
     """The helpers and paths of this conftest (test modules cannot import it by name)."""
     return types.SimpleNamespace(REPO=REPO, COMPOSE_FILE=COMPOSE_FILE, DEPLOY=DEPLOY, ROUTER_CONFIG=ROUTER_CONFIG,
                                  substitute=substitute, service_module=service_module, environment=environment,
-                                 router_listen_port=router_listen_port)
+                                 router_listen_port=router_listen_port, load_yaml=load_yaml)

@@ -189,3 +189,44 @@ def test_compose_tool_accepts_the_file_when_installed(deploy) -> None:
     out = subprocess.run([tool, "-f", str(deploy.COMPOSE_FILE), "config", "-q"], capture_output=True, text=True,
                          timeout=120, cwd=deploy.REPO)
     assert out.returncode == 0, out.stderr
+
+
+REFUSABLE = ("ulimits", "privileged", "cap_add", "sysctls", "devices", "cpu_rt_runtime", "cpu_rt_period")
+"""Settings a Docker engine may refuse outright (rootless, nested in a container, some CI runners):
+the container then does not start at all — seen as "error setting rlimit type 14: operation not
+permitted" for the servo's `ulimits: rtprio`."""
+
+
+def test_the_default_stack_asks_for_nothing_an_engine_may_refuse(compose_spec) -> None:
+    """`docker compose up` must start on any engine; real-time scheduling is an override
+    (deploy/compose.realtime.yml) for hosts that allow it."""
+    for name, service in _services(compose_spec).items():
+        asked = sorted(k for k in REFUSABLE if k in service)
+        assert not asked, f"compose service {name!r} asks for {asked}: move it to an override file"
+
+
+def test_the_realtime_override_gives_the_servo_an_rtprio_allowance(deploy, tmp_path) -> None:
+    """deploy/compose.realtime.yml only adds the servo's RLIMIT_RTPRIO, within what the servo asks for
+    (`--realtime-priority`), and merges with the default file."""
+    import shutil
+    from dataclasses import fields
+
+    from kagami.servo.service import ServoConfig
+
+    override = deploy.load_yaml(deploy.REPO / "deploy" / "compose.realtime.yml")
+    assert set(override["services"]) == {"servo"}
+    rtprio = override["services"]["servo"]["ulimits"]["rtprio"]
+    asked = next(f.default for f in fields(ServoConfig) if f.name == "realtime_priority")
+    assert 1 <= asked <= rtprio <= 99, f"servo asks for priority {asked}, the override allows {rtprio}"
+    tool = shutil.which("docker-compose")
+    if tool is None:
+        pytest.skip("docker-compose is not installed (the merge is checked where it is)")
+    out = subprocess.run([tool, "-f", str(deploy.COMPOSE_FILE), "-f", "deploy/compose.realtime.yml", "config"],
+                         capture_output=True, text=True, timeout=120, cwd=deploy.REPO)
+    assert out.returncode == 0, out.stderr
+    merged_file = tmp_path / "merged.yml"
+    merged_file.write_text(out.stdout)
+    merged = deploy.load_yaml(merged_file)["services"]
+    assert merged["servo"]["ulimits"]["rtprio"] == rtprio
+    assert merged["servo"]["command"] == ["python", "-m", "kagami.servo"], "the override must not replace the servo"
+    assert all("ulimits" not in s for n, s in merged.items() if n != "servo")
