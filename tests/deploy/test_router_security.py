@@ -181,14 +181,16 @@ def test_liveliness_tokens_only_under_own_ids(secure_router: str, credentials: P
 
 
 def test_a_real_service_logs_in_and_its_health_comes_through(secure_router: str, credentials: Path) -> None:
-    """``python -m kagami.sync --credentials DIR`` over mutual TLS: token and ServiceHealth arrive."""
+    """``python -m kagami.sync --credentials DIR`` over mutual TLS: token and ServiceHealth arrive, to a
+    wildcard subscriber too (``health/*``, as the console and `kagami status` subscribe: the service's
+    declared publishers send only where the router tells them of a matching subscriber)."""
     robot = f"sec{uuid.uuid4().hex[:6]}"
     seen = threading.Event()
     health = threading.Event()
     with login(secure_router, credentials, "operator") as watcher:
         sub = watcher.liveliness().declare_subscriber(
             alive_key(robot, "sync"), lambda s: seen.set() if s.kind == zenoh.SampleKind.PUT else None, history=True)
-        hsub = watcher.declare_subscriber(f"kagami/{robot}/health/sync", lambda _: health.set())
+        hsub = watcher.declare_subscriber(f"kagami/{robot}/health/*", lambda _: health.set())
         log = tempfile.TemporaryFile(mode="w+")
         svc = subprocess.Popen([sys.executable, "-m", "kagami.sync", "--robot", robot, "--mode", "client",
                                 "--connect", secure_router, "--lease-ms", "2000"], stdout=log, stderr=subprocess.STDOUT,
@@ -206,6 +208,7 @@ def test_a_real_service_logs_in_and_its_health_comes_through(secure_router: str,
                                   str(credentials)], capture_output=True, text=True, timeout=120)
             assert out.returncode == 0, out.stderr
             assert json.loads(out.stdout)["sync"]["alive"] is True, out.stdout
+            assert json.loads(out.stdout)["sync"]["state"] != "unknown", f"no ServiceHealth in kagami status: {out.stdout}"
         finally:
             if svc.poll() is None:
                 os.killpg(svc.pid, signal.SIGTERM)

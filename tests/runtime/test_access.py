@@ -61,7 +61,8 @@ def test_robot_and_servo_commands_have_only_their_owners() -> None:
     owners = {p.name for p in PRINCIPALS if "kagami/*/robot/command" in publishes(p)}
     assert owners == {"servo"}
     assert {p.name for p in PRINCIPALS if "kagami/*/servo/command" in publishes(p)} == {"speech", "console", "operator"}
-    assert publishes(principal("sim")) == ["kagami/*/robot/state", "kagami/*/sim/contacts", "kagami/*/health/sim"]
+    assert publishes(principal("sim")) == ["kagami/*/robot/state", "kagami/*/robot/imu", "kagami/*/sim/contacts",
+                                          "kagami/*/health/sim"]
     assert "kagami/*/robot/command" in reads(principal("sim"))
     assert "kagami/*/robot/command" not in reads(principal("console"))
     assert reads(principal("operator")) == ["kagami/**"]

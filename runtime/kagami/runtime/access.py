@@ -10,8 +10,12 @@ each principal may
 - subscribe (``declare_subscriber`` in, ``put``/``delete`` out) only to the keys it reads;
 - watch and query every liveliness token of the stack (``kagami status``, the health checks).
 
-Publishers also get ``declare_subscriber`` out on their keys, so they see their subscribers
-(matching status). Keys are written for every robot namespace (``kagami/*/<suffix>``). Pure: no
+Publishers also get ``declare_subscriber`` out on every key of the stack, so they see their
+subscribers (a Zenoh client sends a put only where it knows of a subscriber): the router checks a
+declaration against the rule's key expressions by inclusion, so a rule naming only the publisher's
+own keys withheld every wildcard subscription (``health/*`` of the console and `kagami status`,
+the recorder's ``**``) and their data never left the publisher. Seeing a declaration moves no data:
+what a principal may put (ingress) and receive (egress) stays limited to its own keys. Keys are written for every robot namespace (``kagami/*/<suffix>``). Pure: no
 Zenoh import; the router inserts :func:`access_control` into its config.
 """
 
@@ -64,7 +68,7 @@ def rules_for(p: Principal) -> list[dict]:
     pub, sub = publishes(p), reads(p)
     if pub:
         out += [_rule(f"{p.name}-publish", PUBLISH_IN, "ingress", pub),
-                _rule(f"{p.name}-publish-match", SUBSCRIBE_IN, "egress", pub)]
+                _rule(f"{p.name}-publish-match", SUBSCRIBE_IN, "egress", [ALL_KEYS])]
     if sub:
         out += [_rule(f"{p.name}-subscribe", SUBSCRIBE_IN, "ingress", sub),
                 _rule(f"{p.name}-receive", PUBLISH_IN, "egress", sub)]
