@@ -158,6 +158,33 @@ def test_hold_is_relatched_where_the_robot_is_after_a_state_outage(core, talos):
     assert core.counters()["hold_relatched"] == 1
 
 
+def test_a_restarted_robot_is_not_driven_to_the_late_hold_from_before_the_outage(core, talos):
+    """The robot dies while the servo tracks: its states first come late (the servo holds the last
+    command, a *late hold*), then stale (halted). A restarted robot is elsewhere and its first state
+    reaches the tick late too (a sim starting up): the command is where the robot is now, never the
+    late hold from before the outage (seen in tests/faults: a restarted sim driven 0.8 rad back)."""
+    q0 = talos.q_reference
+    _tracking(core, q0)
+    k_ref = 6
+    t = 5 * P + 3
+    for _ in range(20):  # the robot has died: references go on, states do not (late, then stale)
+        t += P
+        _ref(core, k_ref, q0)
+        k_ref += 1
+        core.tick(t)
+    t += int(3e9)
+    _ref(core, k_ref, q0)
+    core.tick(t)
+    assert core.mode.mode == "halted" and core.mode.reason == "robot state stale"
+    back = q0 + 0.3  # the restarted robot, at its start pose
+    n = len(back)
+    core.on_state(list(core.names), back.tolist(), [0.0] * n, [0.0] * n, stamp_ns=t + 1, recv_ns=t + 2)
+    res = core.tick(t + 2 + int(0.2e9))  # its first state, 200 ms old when the tick takes it
+    assert core.mode.mode == "halted"
+    np.testing.assert_allclose(res.position, back)
+    assert core.counters()["hold_relatched"] == 1
+
+
 def test_references_are_stale_at_once_when_their_source_leaves(core, talos):
     q0 = talos.q_reference
     _tracking(core, q0)

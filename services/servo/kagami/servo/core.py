@@ -507,12 +507,15 @@ class ServoCore:
         """Robot states back after an outage (a robot or sim restarted, a link back): in estop and
         halted the hold is re-latched at the posture the robot has now — holding the posture from
         before the outage would drive a restarted robot (a sim back at its start pose) there on its
-        own. Counted in ``hold_relatched``."""
+        own. The late-state hold from before the outage goes too: a restarted robot whose first
+        state reaches the tick late would otherwise be commanded back there (a restarted sim driven
+        0.8 rad, tests/faults). Counted in ``hold_relatched``."""
         back = state_fresh and not self._state_was_fresh
         self._state_was_fresh = state_fresh
         if back and self.mode.mode in ("estop", "halted"):
             self._hold = q.copy()
-            self._last_cmd = self._pos_hold = None
+            self._last_cmd = self._pos_hold = self._late_hold = None
+            self._late_since_ns = None
             with self._lock:
                 if self.mode.mode == "estop":
                     self._estop_q = q.copy()
