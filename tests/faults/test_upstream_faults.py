@@ -91,8 +91,8 @@ def test_sigstop_and_sigkill_of_each_upstream_service(bus, start_service, talos)
 
 @pytest.mark.skipif(os.environ.get("KAGAMI_FAULTS_SIM_RESTART", "") != "1", reason=(
     "unfinished: a SIGKILLed and restarted sim was driven up to 1.2 rad (arm_right_1/2) before any resume in "
-    "2 of 5 runs (after a false contact had floated the servo); the late-state hold is now re-latched (test_servo_tick) "
-    "but something else still commands the old posture; run with KAGAMI_FAULTS_SIM_RESTART=1"))
+    "5 of 9 runs (each after a false contact had floated the servo); re-latching the late-state hold "
+    "(test_servo_tick) did not cure it; run with KAGAMI_FAULTS_SIM_RESTART=1"))
 def test_a_restarted_sim_is_held_where_it_starts(bus, start_service, talos):
     """SIGKILL of the sim while the stack tracks: the servo halts on the stale state; the restarted sim
     (at its start pose) is held there until the operator resumes, never driven to the old posture."""
